@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import edubot_opt_problems.edubot as edubot
 import numpy as np
@@ -279,7 +279,9 @@ def find_gait(
     (when it exists and ``use_model_finder``), each seed with the sequence the
     simulation follows from it, and (dominant only, when there is no
     ``edubot_gait``, which does the same) the state reached after
-    ``settle_returns`` returns from the README start (static tilt, ``hd = -0.59``).
+    ``settle_returns`` returns from the README start (static tilt, ``hd = -0.59``);
+    for the suppressed gait, the state each seed settles to after
+    ``settle_returns`` returns (a stable gait attracts it).
     A candidate counts only if it converged, is admissible and lands first on
     the right spring.
 
@@ -325,6 +327,17 @@ def find_gait(
         rec = accept(finder.solve(params, q), f"seed {i} {np.round(q, 4).tolist()}")
         if rec is not None:
             return rec
+    if gait == "suppressed" and settle_returns > 0:
+        # a stable suppressed gait attracts nearby states, while its seeds (the mirrored
+        # dominant gait, Fig. 5 states) are often outside the BVP's convergence region
+        for i, q0 in enumerate(seeds):
+            if not np.all(np.isfinite(q0)):
+                continue
+            q = finder.settle(params, q0, settle_returns)
+            if np.all(np.isfinite(q)):
+                rec = accept(finder.solve(params, q), f"seed {i} settled {settle_returns} returns")
+                if rec is not None:
+                    return rec
     if gait == "dominant" and settle_returns > 0 and model_finder is None:
         try:
             q = finder.settle(params, readme_start(params), settle_returns)
@@ -438,12 +451,18 @@ class Settling:
         window (``None``: not periodic there, or too few touchdowns).
     reason
         Why the label was given, in words.
+    lands_first
+        Which spring the window's touchdowns land on first, the paper's way of
+        telling gaits apart: ``'soft'`` (every touchdown, the dominant kind),
+        ``'stiff'`` (every touchdown, the suppressed kind), ``'alternating'``
+        or ``''`` (not recorded). Set by :func:`perturbation_experiment`.
     """
 
     label: str
     distances: dict[str, float]
     period: int | None
     reason: str
+    lands_first: str = ""
 
 
 def settled_period(states: np.ndarray, tol: float, window: int = 5,
@@ -517,6 +536,24 @@ def canonical_chart(system: HybridSystem, params: Sequence[float], event) -> np.
     return np.asarray(system.function("chart")(x, params)).ravel()
 
 
+def _lands_first(springs: Sequence[str], params: Mapping[str, float]) -> str:
+    """``'soft'``, ``'stiff'`` or ``'alternating'``: the springs that touched down first."""
+    soft = "k1" if params["k1"] <= params["k2"] else "k2"
+    kinds = {"soft" if sp == soft else "stiff" for sp in springs}
+    return kinds.pop() if len(kinds) == 1 else "alternating"
+
+
+#: the gait a landing-spring kind belongs to (the paper names gaits by the leg landing first)
+_KIND_GAIT = {"soft": "dominant", "stiff": "suppressed"}
+
+
+def _kind(sgl: Settling) -> str:
+    """Gait kind of a stretch: by its landing spring, else by the fixed point it reached."""
+    if sgl.lands_first:
+        return _KIND_GAIT.get(sgl.lands_first, sgl.lands_first)
+    return sgl.label
+
+
 # ------------------------------------------------------------------ Fig. 6
 @dataclass
 class PerturbationResult:
@@ -567,6 +604,13 @@ class PerturbationResult:
     def classifications(self) -> list[str]:
         """Label of each stretch (before the first kick, then after each kick)."""
         return [s.label for s in self.segments]
+
+    @property
+    def kinds(self) -> list[str]:
+        """Gait kind of each stretch by the spring landing first: ``'dominant'`` (soft),
+        ``'suppressed'`` (stiff), ``'alternating'``; a stretch without recorded springs
+        falls back on its label."""
+        return [_kind(s) for s in self.segments]
 
     @property
     def distances(self) -> list[dict[str, float]]:
@@ -638,7 +682,10 @@ def perturbation_experiment(
         done += len(evs)
         stopped = r.status is not SimStatus.COMPLETED
         seg_q_arr = np.array(seg_q).reshape(len(seg_q), len(sec.chart_names))
-        segments.append(classify_settling(seg_q_arr, fps, tol, window, stopped=stopped))
+        sgl = classify_settling(seg_q_arr, fps, tol, window, stopped=stopped)
+        if sgl.label != "none":
+            sgl = replace(sgl, lands_first=_lands_first(springs[-window:], params))
+        segments.append(sgl)
         status, message = r.status.value, r.message
         if stopped:
             if r.status is SimStatus.TIME_LIMIT:
@@ -805,6 +852,12 @@ class PaperResults:
         Remarks (skipped stages, fallbacks).
     conservative_trajectory
         Six half-strides of the conservative gait (Fig. 3), if it was found.
+    sweep_suppressed
+        Suppressed gaits at increasing ``k1`` up to the last perturbation ``k1``
+        (seeds for the search there).
+    perturbations_shifted
+        The Fig. 6 runs with every kick one touchdown later (the other phase of
+        the stride), keyed by ``k1``.
     """
 
     preset: str
@@ -820,6 +873,8 @@ class PaperResults:
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     conservative_trajectory: GaitTrajectory | None = None
+    sweep_suppressed: RollSweep | None = None
+    perturbations_shifted: dict[float, PerturbationResult] = field(default_factory=dict)
 
 
 class _Timer:
@@ -886,7 +941,8 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
         # in quick mode edubot_gait (which tries the mirrored dominant gait) is enough
         has_finder = getattr(edubot, "edubot_gait", None) is not None
         sseeds = [] if quick and has_finder else _suppressed_seeds(dom, extra=not quick)
-        sup = find_gait(finder, params, "suppressed", seeds=sseeds, settle_returns=0)
+        sup = find_gait(finder, params, "suppressed", seeds=sseeds,
+                        settle_returns=0 if quick and has_finder else 30)
     gaits = {"dominant": dom, "suppressed": sup}
 
     say("k1 sweep")
@@ -897,6 +953,12 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
         sweep = sweep_roll(finder, params, values, start=dom, max_failures=1 if quick else 2)
         if dom.found:
             sweep.records.insert(0, dom)
+        # the suppressed gait too, up to the last perturbation k1: it seeds the search there
+        upto = values[values <= max(PERTURBATION_K1) + 1e-9]
+        sweep_sup = sweep_roll(finder, params, upto, "suppressed", start=sup,
+                               max_failures=1 if quick else 2)
+        if sup.found:
+            sweep_sup.records.insert(0, sup)
 
     say("trajectories")
     trajectories: dict[float, GaitTrajectory] = {}
@@ -906,6 +968,7 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
 
     say("perturbation runs")
     perturbations: dict[float, PerturbationResult] = {}
+    perturbations_shifted: dict[float, PerturbationResult] = {}
     gaits_at: dict[float, dict[str, GaitRecord]] = {}
     with _Timer(timings, "perturbation runs"):
         for k1 in PERTURBATION_K1:
@@ -919,8 +982,10 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
                 # fails slowly (~15 s per gait), so quick mode relies on the sweep's seeds
                 d = find_gait(finder, pk, "dominant", seeds=dseeds,
                               settle_returns=30 if quick else 40, use_model_finder=not quick)
-                s = find_gait(finder, pk, "suppressed", seeds=_suppressed_seeds(d, not quick),
-                              settle_returns=0, use_model_finder=not quick)
+                near_s = sorted(sweep_sup.found(), key=lambda r: abs(r.params["k1"] - k1))
+                sseeds_k = [r.q0 for r in near_s[:2]] + _suppressed_seeds(d, True)
+                s = find_gait(finder, pk, "suppressed", seeds=sseeds_k,
+                              settle_returns=30, use_model_finder=not quick)
                 found = {"dominant": d, "suppressed": s}
             gaits_at[k1] = found
             fps = {n: r.q0 for n, r in found.items() if r.found}
@@ -938,6 +1003,13 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
             run = perturbation_experiment(damped, pk, start, fps)
             run.notes.extend(pnotes)
             perturbations[k1] = run
+            # the paper does not say on which tripod its 20th touchdown fell: the same
+            # kicks one touchdown later hit the other phase of the stride
+            shifted = perturbation_experiment(damped, pk, start, fps,
+                                              kick_at=tuple(k + 1 for k in PAPER_KICK_AT),
+                                              touchdowns=61)
+            shifted.notes.extend(pnotes)
+            perturbations_shifted[k1] = shifted
 
     conservative_trajectory = None
     if cons.found:
@@ -965,7 +1037,8 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
                              f"{br.status} ({len(br.points)} points; {br.message}); "
                              f"special points: {sps or 'none'}")
     return PaperResults(name, params, quick, cons, gaits, sweep, trajectories, perturbations,
-                        gaits_at, branches, timings, notes, conservative_trajectory)
+                        gaits_at, branches, timings, notes, conservative_trajectory, sweep_sup,
+                        perturbations_shifted)
 
 
 # ------------------------------------------------------------------ claims
@@ -1066,39 +1139,66 @@ def _run_text(k1: float, run: PerturbationResult) -> str:
         where = "before the kicks" if j == 0 else f"after kick {j}"
         per = f", period {sgl.period}" if sgl.period else ""
         dist = ", ".join(f"d({n}) = {d:.3g}" for n, d in sgl.distances.items())
-        segs.append(f"{where}: {sgl.label}{per}{' (' + dist + ')' if dist else ''}")
+        lands = f", {sgl.lands_first} leg first" if sgl.lands_first else ""
+        segs.append(f"{where}: {sgl.label}{per}{lands}{' (' + dist + ')' if dist else ''}")
     fps = ", ".join(run.fixed_points) or "none found"
     tail = f"; run {run.status}" + (f" ({run.message})" if run.status != "completed" else "")
     return f"k1 = {k1:g} [fixed points: {fps}]: " + "; ".join(segs) + tail
 
 
-def _claim_perturbations(runs: Mapping[float, PerturbationResult]) -> Claim:
+def _perturbation_parts(a: PerturbationResult, b: PerturbationResult) -> tuple[str, str]:
+    """Verdicts of the rejection run ``a`` and the switching run ``b``.
+
+    Gaits are told apart as the paper does, by the spring that lands first
+    (:attr:`PerturbationResult.kinds`): a stretch on another soft-first orbit
+    than the start counts as the same (dominant) gait.
+    """
+    # part A: every stretch after a kick settles to the gait kind it started on
+    ka = a.kinds
+    if a.classifications[0] in a.fixed_points and ka[0] in GAITS:
+        part_a = "holds" if all(k == ka[0] for k in ka[1:]) else "fails"
+    else:
+        part_a = "undetermined"
+    # part B: both gait kinds among the stretches, and at least one change
+    kb = b.kinds
+    named = [k for k in kb if k in GAITS]
+    if len(set(named)) >= 2 and any(kb[j] != kb[j - 1] for j in range(1, len(kb))):
+        part_b = "holds"
+    elif not b.fixed_points and not any(s.lands_first for s in b.segments):
+        part_b = "undetermined"
+    else:
+        part_b = "fails"
+    return part_a, part_b
+
+
+def _combine(part_a: str, part_b: str) -> str:
+    if part_a == part_b == "holds":
+        return "holds"
+    return "fails" if "fails" in (part_a, part_b) else "undetermined"
+
+
+def _claim_perturbations(runs: Mapping[float, PerturbationResult],
+                         shifted: Mapping[float, PerturbationResult] | None = None) -> Claim:
     k_rej, k_sw = PERTURBATION_K1
     s = (f"at k1 = {k_rej:g} the Fig. 6 perturbations are rejected (same gait again); at "
          f"k1 = {k_sw:g} they switch the system between the dominant and suppressed gaits")
     if k_rej not in runs or k_sw not in runs:
         return Claim("v", s, "undetermined", "the perturbation runs are missing")
     a, b = runs[k_rej], runs[k_sw]
-    ev = _run_text(k_rej, a) + " | " + _run_text(k_sw, b)
-    # part A: every stretch after a kick settles to the named gait it started on
-    la = a.classifications
-    if la[0] in a.fixed_points:
-        part_a = "holds" if all(lab == la[0] for lab in la[1:]) else "fails"
-    else:
-        part_a = "undetermined"
-    # part B: two different named gaits among the stretches after kicks/before
-    lb = b.classifications
-    named = [lab for lab in lb if lab in GAITS]
-    if len(set(named)) >= 2 and any(lb[j] != lb[j - 1] for j in range(1, len(lb))):
-        part_b = "holds"
-    elif not b.fixed_points:
-        part_b = "undetermined"
-    else:
-        part_b = "fails"
-    verdict = "holds" if part_a == part_b == "holds" else (
-        "fails" if "fails" in (part_a, part_b) else "undetermined")
-    return Claim("v", s, verdict, f"rejection at {k_rej:g}: {part_a}; switching at "
-                 f"{k_sw:g}: {part_b}. " + ev)
+    part_a, part_b = _perturbation_parts(a, b)
+    verdict = _combine(part_a, part_b)
+    ev = (f"kicks at touchdowns {', '.join(map(str, a.kick_at))}: rejection at {k_rej:g}: "
+          f"{part_a}; switching at {k_sw:g}: {part_b}. " + _run_text(k_rej, a) + " | "
+          + _run_text(k_sw, b))
+    if shifted and k_rej in shifted and k_sw in shifted:
+        sa, sb = shifted[k_rej], shifted[k_sw]
+        pa, pb = _perturbation_parts(sa, sb)
+        other = _combine(pa, pb)
+        same = "the same verdict" if other == verdict else f"a different verdict ({other})"
+        ev += (f" || other stride phase (kicks at touchdowns {', '.join(map(str, sa.kick_at))})"
+               f" gives {same}: rejection {pa}, switching {pb}. " + _run_text(k_rej, sa)
+               + " | " + _run_text(k_sw, sb))
+    return Claim("v", s, verdict, ev)
 
 
 def evaluate_claims(results: PaperResults) -> list[Claim]:
@@ -1112,13 +1212,15 @@ def evaluate_claims(results: PaperResults) -> list[Claim]:
     never rises (0.05 deg slack) and its least-squares slope is negative, fails
     when the slope is not negative, undetermined when mixed or fewer than three
     gaits; (v) holds when every stretch after a kick at the first ``k1`` settles
-    to the gait it started on and the stretches at the second ``k1`` include
-    two different named gaits.
+    to the gait kind it started on and the stretches at the second ``k1`` include
+    both kinds (kinds by the spring landing first, as the paper tells its gaits
+    apart; exact fixed points in the evidence), for the paper's kick touchdowns (the evidence
+    adds the runs with the kicks one touchdown later, the other stride phase).
     """
     return [
         _claim_conservative(results.conservative),
         _claim_two_gaits(results.gaits, results.params),
         _claim_tilt(results.gaits, results.sweep),
         _claim_trend(results.sweep, results.params["k2"]),
-        _claim_perturbations(results.perturbations),
+        _claim_perturbations(results.perturbations, results.perturbations_shifted),
     ]

@@ -232,6 +232,40 @@ def test_perturbation_experiment_applies_kicks_in_the_physical_frame(damped, par
     assert np.allclose(ev.state_before, run.touchdown_states[8], atol=1e-7)
     assert np.allclose(canonical_chart(damped, p, ev), run.touchdown_chart[8], atol=1e-7)
     assert len(run.segments) == 3 and len(run.t) == len(run.x)
+    # the stretch's kind is read off the recorded landing springs of its window
+    assert run.segments[0].lands_first == "soft" and run.kinds[0] == "dominant"
+    for sgl in run.segments:
+        if sgl.label == "dominant":
+            assert sgl.lands_first == "soft"
+
+
+def _kinded(labels, lands):
+    run = _run(labels)
+    run.segments = [dataclasses.replace(s, lands_first=k) for s, k in zip(run.segments, lands,
+                                                                           strict=True)]
+    return run
+
+
+def test_claim_v_tells_gaits_apart_by_the_leg_landing_first():
+    res = _results()
+    # after the second kick an orbit that is no stored fixed point but lands soft leg
+    # first is the dominant kind: still rejected
+    other_soft = {**res.perturbations,
+                  1000.0: _kinded(["dominant", "dominant", "other"], ["soft"] * 3)}
+    assert _verdicts(dataclasses.replace(res, perturbations=other_soft))["v"] == "holds"
+    # a period-two orbit landing stiff first at 1500 is the suppressed kind: a switch
+    stiff = _kinded(["dominant", "other", "dominant"], ["soft", "stiff", "soft"])
+    stiff.params["k1"] = 1500.0
+    sw = {**res.perturbations, 1500.0: stiff}
+    assert _verdicts(dataclasses.replace(res, perturbations=sw))["v"] == "holds"
+    # an orbit alternating the landing spring is neither gait: no switch
+    alt = _kinded(["dominant", "other", "other"], ["soft", "alternating", "alternating"])
+    no_sw = {**res.perturbations, 1500.0: alt}
+    assert _verdicts(dataclasses.replace(res, perturbations=no_sw))["v"] == "fails"
+    # at 1000 a kick onto the stiff-first kind is no rejection
+    to_stiff = {**res.perturbations,
+                1000.0: _kinded(["dominant", "other", "dominant"], ["soft", "stiff", "soft"])}
+    assert _verdicts(dataclasses.replace(res, perturbations=to_stiff))["v"] == "fails"
 
 
 def test_perturbation_experiment_rejects_bad_schedules(damped, params):
