@@ -181,7 +181,9 @@ def plot_perturbations(runs: Mapping[float, PerturbationResult]) -> Figure:
         edges = [0, *run.kick_at, max(len(n), run.kick_at[-1] if run.kick_at else 0)]
         for j, sgl in enumerate(run.segments[:len(edges) - 1]):
             mid = 0.5 * (edges[j] + edges[j + 1]) + 0.5
-            b.text(mid, 1.02, sgl.label + (f" (period {sgl.period})" if sgl.period else ""),
+            extras = ([f"period {sgl.period}"] if sgl.period else []) + \
+                ([f"{sgl.lands_first} first"] if sgl.lands_first else [])
+            b.text(mid, 1.02, sgl.label + (f" ({', '.join(extras)})" if extras else ""),
                    transform=b.get_xaxis_transform(), ha="center", va="bottom", fontsize=8)
         ith = 1  # chart (hd, th, thd)
         if len(n):
@@ -199,8 +201,11 @@ def plot_perturbations(runs: Mapping[float, PerturbationResult]) -> Figure:
         b.set_ylabel("mirrored touchdown th [deg]")
         b.grid(True, alpha=0.3)
         b.legend(fontsize=7, loc="best")
+    kick_at = runs[keys[0]].kick_at or PAPER_KICK_AT
+    phase = "" if tuple(kick_at) == tuple(PAPER_KICK_AT) else \
+        " (the paper's kicks one touchdown later: the other phase of the stride)"
     fig.suptitle("Impulsive perturbations at touchdowns "
-                 + " and ".join(str(k) for k in PAPER_KICK_AT), fontsize=10)
+                 + " and ".join(str(k) for k in kick_at) + phase, fontsize=10)
     return fig
 
 
@@ -480,6 +485,8 @@ CAPTIONS = {
     "fig4_vector_field_conservative": "Fig. 4: conservative vector field",
     "fig5_vector_field_damped": "Fig. 5: damped vector field",
     "fig6_perturbations": "Fig. 6: perturbations at touchdowns 20 and 40",
+    "fig6_perturbations_other_phase": "Fig. 6, the other stride phase: the same kicks at "
+                                      "touchdowns 21 and 41",
     "fig7_touchdown_state": "Fig. 7 (sweep): touchdown state of the dominant gait against k1",
     "fig7_bifurcation": "Fig. 7 (continuation): bifurcation diagram in k1",
     "fig8_roll_vs_k1": "Fig. 8: roll over a stride at several k1 and the largest roll",
@@ -592,6 +599,9 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
     figs.update(vf_figs)
     notes += vf_notes
     figs["fig6_perturbations"] = plot_perturbations(results.perturbations)
+    if results.perturbations_shifted:
+        figs["fig6_perturbations_other_phase"] = plot_perturbations(
+            results.perturbations_shifted)
     figs["fig7_touchdown_state"] = plot_touchdown_state(results.sweep)
     bf_figs, bf_notes = _bifurcation_figures(results)
     figs.update(bf_figs)

@@ -405,16 +405,18 @@ def test_summary_lists_claims_and_figures(tmp_path):
 
 def test_make_figures_from_results(tmp_path):
     """The whole pipeline after the analysis: figures, hooks and summary."""
-    fr = make_figures(tmp_path / "out", quick=True, results=_results(), formats=("png",),
-                      dpi=40)
+    res = _results()
+    res.perturbations_shifted = {k: dataclasses.replace(r, kick_at=(21, 41))
+                                 for k, r in res.perturbations.items()}
+    fr = make_figures(tmp_path / "out", quick=True, results=res, formats=("png",), dpi=40)
     assert fr.summary.exists()
     text = fr.summary.read_text()
     for stem, paths in fr.files.items():
         for p in paths:
             assert p.exists() and p.stat().st_size > 0
             assert f"]({p.name})" in text, stem
-    for stem in ("fig3_roll_height", "fig6_perturbations", "fig8_roll_vs_k1", "fig9_leg_forces",
-                 "table1_comparison"):
+    for stem in ("fig3_roll_height", "fig6_perturbations", "fig6_perturbations_other_phase",
+                 "fig8_roll_vs_k1", "fig9_leg_forces", "table1_comparison"):
         assert stem in fr.files
     assert [c.key for c in fr.claims] == ["i", "ii", "iii", "iv", "v"]
     assert "bifurcation diagram skipped" in text
