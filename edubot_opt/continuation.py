@@ -38,7 +38,8 @@ from .simulate import SimOptions
 from .solve import GaitSolution, GaitSolver, segment_margins
 from .transcription import Schedule, choose_nodes, closing_word, guess_from_simulation
 
-__all__ = ["ContinuationOptions", "BranchPoint", "SpecialPoint", "Branch", "continue_gait"]
+__all__ = ["ContinuationOptions", "BranchPoint", "SpecialPoint", "Branch", "continue_gait",
+           "reposed_words"]
 
 
 @dataclass(frozen=True)
@@ -654,6 +655,54 @@ def _detect(branch: Branch, st: _State, a: BranchPoint, b: BranchPoint, opt) -> 
                              {"cause": name, "stable_before": a.stable, "stable_after": b.stable}))
 
 
+def reposed_words(system, old: tuple[str, ...], kind: str, seg: int | None, guard: str | None,
+                  closing: str, discovered=None) -> list[tuple[str, tuple[str, ...], object]]:
+    """Candidate event words for an orbit whose schedule ``old`` stopped being admissible.
+
+    Parameters
+    ----------
+    old
+        The schedule's word.
+    kind, seg, guard
+        The failed admissibility check (:class:`~edubot_opt.solve.Admissibility`).
+    closing
+        The BVP's closing (``'symmetry'`` or ``'periodic'``).
+    discovered
+        A :class:`~edubot_opt.gaits.GaitGuess` simulated beyond the change, or ``None``.
+
+    Returns
+    -------
+    list
+        ``(how, word, guess)``, in order of preference: the simulated word (and
+        its closed form), two events swapped where a duration reached zero, the
+        unscheduled event moved forward (or inserted) where a guard grazed.
+        ``guess`` is the simulation to build the BVP guess from, if it follows the word.
+    """
+    candidates: list[tuple[str, tuple[str, ...], object]] = []
+    if discovered is not None:
+        candidates.append(("simulation", tuple(discovered.sequence), discovered))
+        closed = closing_word(system, discovered.sequence, closing)
+        if closed is not None and closed != discovered.sequence:
+            candidates.append(("simulation, closed", tuple(closed), None))
+    if kind == "duration" and seg is not None and 0 < seg + 1 < len(old) - 1:
+        sw = list(old)
+        sw[seg], sw[seg + 1] = sw[seg + 1], sw[seg]
+        candidates.append(("swap", tuple(sw), None))
+        closed = closing_word(system, tuple(sw), closing)
+        if closed is not None and closed != tuple(sw):
+            candidates.append(("swap, closed", tuple(closed), None))
+    if kind == "guard" and seg is not None:
+        # the unscheduled event now comes first: move it forward, or insert it
+        sw = list(old)
+        later = [k for k in range(seg + 1, len(old) - 1) if old[k] == guard]
+        if later:
+            sw.insert(seg + 1, sw.pop(later[0]))
+        else:
+            sw.insert(seg + 1, guard)
+        candidates.append(("reorder", tuple(sw), None))
+    return candidates
+
+
 def _sequence_change(branch, st: _State, pt: BranchPoint, w, mu_s, t, ds, opt):
     """Locate where ``pt``'s schedule stops being admissible and re-pose beyond it."""
     system = st.solver.system
@@ -710,32 +759,13 @@ def _sequence_change(branch, st: _State, pt: BranchPoint, w, mu_s, t, ds, opt):
         mu_b = mu_b_s * scale
         P = st.corr.P(st.base_P, mu_b_s)
         p = P[: system.np]
-        candidates = []
         try:
             found_seq = discover(system, p, guess_sol.q0,
                                  mirrored=st.solver.bvp.options.closing == "symmetry")
-            candidates.append(("simulation", found_seq.sequence, found_seq))
-            closed = closing_word(system, found_seq.sequence, st.solver.bvp.options.closing)
-            if closed is not None and closed != found_seq.sequence:
-                candidates.append(("simulation, closed", closed, None))
         except NoReturnError:
-            pass
-        if kind == "duration" and seg is not None and 0 < seg + 1 < len(old) - 1:
-            sw = list(old)
-            sw[seg], sw[seg + 1] = sw[seg + 1], sw[seg]
-            candidates.append(("swap", tuple(sw), None))
-            closed = closing_word(system, tuple(sw), st.solver.bvp.options.closing)
-            if closed is not None and closed != tuple(sw):
-                candidates.append(("swap, closed", closed, None))
-        if kind == "guard" and seg is not None:
-            # the unscheduled event now comes first: move it forward, or insert it
-            sw = list(old)
-            later = [k for k in range(seg + 1, len(old) - 1) if old[k] == guard]
-            if later:
-                sw.insert(seg + 1, sw.pop(later[0]))
-            else:
-                sw.insert(seg + 1, guard)
-            candidates.append(("reorder", tuple(sw), None))
+            found_seq = None
+        candidates = reposed_words(system, old, kind, seg, guard,
+                                   st.solver.bvp.options.closing, found_seq)
         for how, seq, disc in candidates:
             if tuple(seq) == tuple(old):
                 continue

@@ -138,6 +138,7 @@ def solve_gait(
     transcription: TranscriptionOptions | None = None,
     options: SolveOptions | None = None,
     solver: GaitSolver | None = None,
+    solver_cache: dict | None = None,
 ) -> GaitSolution:
     """Solve the periodic gait near section state ``q``.
 
@@ -160,6 +161,10 @@ def solve_gait(
         from the guess.
     solver
         A :class:`GaitSolver` to reuse (built for the same sequence).
+    solver_cache
+        A dict in which solvers are kept by ``(events, nodes)`` and looked up
+        before a new one is built (sweeps reuse them from point to point; the
+        caller keeps the transcription and solver options fixed per cache).
 
     Returns
     -------
@@ -206,6 +211,12 @@ def solve_gait(
     if solver is None:
         energy_name = energy_output if energy is not None else None
         nodes = choose_nodes(system, schedule.modes, guess, p, transcription, energy_name)
-        solver = GaitSolver(system, schedule.events, transcription, energy_name, options,
-                            nodes=nodes)
+        key = (schedule.events, tuple(nodes))
+        if solver_cache is not None and key in solver_cache:
+            solver = solver_cache[key]
+        else:
+            solver = GaitSolver(system, schedule.events, transcription, energy_name, options,
+                                nodes=nodes)
+            if solver_cache is not None:
+                solver_cache[key] = solver
     return solver.solve(p, solver.bvp.pack_guess(guess), energy=energy)
