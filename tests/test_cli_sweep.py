@@ -1,0 +1,124 @@
+"""``edubot-opt sweep``: a small map through the command line, resume, usage errors.
+
+Kept fast: one 2 x 2 sweep of the damped dominant gait in this process
+(``--workers 1``) whose preset corner is the README's fixed point; the
+usage errors fail before any solve.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, EXIT_USAGE, main
+from edubot_opt.sweep import Status, load_sweep
+
+#: mirrored fixed point (hd, th, thd) of the damped edubot preset (README)
+FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)
+GRID = ["--grid", "gamma=1.5,1.52", "--grid", "B1=8,7.8", "--tie", "B2=B1"]
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_usage_error(code, out, err, *fragments):
+    assert code == EXIT_USAGE, err
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("edubot-opt: error: ")
+    assert "Traceback" not in err
+    for f in fragments:
+        assert f in lines[0], lines[0]
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    out = d / "map.nc"
+    import contextlib
+    import io
+
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        code = main(["sweep", *GRID, "--workers", "1", "--out", str(out), "--json",
+                     "--plot", str(d / "map")])
+    return code, buf.getvalue(), err.getvalue(), d
+
+
+def test_json_and_file(swept):
+    code, out, err, d = swept
+    assert code == EXIT_OK, err
+    obj = json.loads(out)
+    assert obj["complete"] is True and obj["backend"] == "serial" and obj["workers"] == 1
+    assert obj["grid"] == [{"name": "gamma", "values": [1.5, 1.52]},
+                           {"name": "B1", "values": [8.0, 7.8]}]
+    assert obj["ties"] == [{"name": "B2", "source": "B1", "factor": 1.0}]
+    assert sum(obj["counts"].values()) == 4 and obj["counts"]["pending"] == 0
+    assert len(obj["points"]) == 4
+    first = obj["points"][0]
+    assert first["values"] == {"gamma": 1.5, "B1": 8.0}
+    assert first["status"] == "converged" and first["stable"] is True
+    assert first["sequence"] == "TD1 TD2 MC2 MC1 LO1 LO2 TD2".split()
+    td = first["touchdown"]
+    assert (td["hd"], td["th"], td["thd"]) == pytest.approx(FIXED_POINT, abs=1e-8)
+    assert first["spectral_radius"] == pytest.approx(0.7964, abs=1e-4)
+    assert 0.0 < first["max_roll"] < 0.5
+    ds = load_sweep(d / "map.nc")
+    assert ds.status.dims == ("gamma", "B1")
+    np.testing.assert_array_equal(ds.B2.values, ds.B1.values)
+    assert int(ds.status.values[0, 0]) == Status.CONVERGED
+    assert sorted(p.name for p in d.glob("map_*.png")) == [
+        "map_max_roll.png", "map_sequences.png", "map_stability.png"]
+    assert obj["figures"] and all(f.endswith((".png", ".pdf")) for f in obj["figures"])
+
+
+def test_rerun_resumes_and_text_output(swept, capsys):
+    _, _, _, d = swept
+    code, out, err = run(capsys, "sweep", *GRID, "--workers", "1", "--out", str(d / "map.nc"))
+    assert code == EXIT_OK, err
+    assert "0 points solved (4 taken from --out), 0 BVP solves" in out
+    assert "gait    dominant:" in out and "TD1 TD2 MC2 MC1 LO1 LO2 TD2" in out
+    assert "status  complete" in out
+
+
+def test_max_points_stops_with_exit_3(tmp_path, capsys):
+    out_file = tmp_path / "part.nc"
+    code, out, err = run(capsys, "sweep", "--grid", "gamma=1.5,1.51", "--workers", "1",
+                         "--max-points", "1", "--out", str(out_file))
+    assert code == EXIT_STOPPED, err
+    assert "incomplete" in out
+    ds = load_sweep(out_file)
+    assert int(np.sum(ds.status.values != Status.PENDING)) == 1
+
+
+@pytest.mark.parametrize("argv, fragments", [
+    (["--grid", "k3=1:2:3"], ["'k3' is not a parameter", "valid names: M, J"]),
+    (["--grid", "gamma=1:2"], ["--grid", "expected NAME=START:STOP:N"]),
+    (["--grid", "gamma=0.5:1.5:3"], ["grid point gamma = 0.5", "valid range"]),
+    (["--grid", "gamma=1.4:1.6:3", "--tie", "B2=k1"], ["source 'k1' must be a swept"]),
+    (["--grid", "gamma=1.4:1.6:3", "--tie", "B2=x*B1"], ["FACTOR 'x'"]),
+    (["--grid", "gamma=1.4:1.6:3", "--set", "gamma=1.5"], ["gamma is both set"]),
+    (["--grid", "gamma=1.4:1.6:3", "--workers", "2", "--scheduler", "tcp://h:1"],
+     ["not allowed with argument"]),
+    (["--grid", "gamma=1.4:1.6:3", "--plot", "x"], ["--plot draws maps of two"]),
+    (["--grid", "gamma=1.4:1.6:3", "--energy", "1"], ["--energy needs --model conservative"]),
+    (["--grid", "gamma=1.4:1.6:3", "--out", "/no/such/dir/x.nc"], ["does not exist"]),
+    (["--grid", "gamma=1.4:1.6:3", "--restart-stride", "-1"], ["--restart-stride -1"]),
+    (["--grid", "gamma=1.4:1.6:3", "--branch", "/no/such/branch.json"], ["branch"]),
+    ([], ["--grid"]),
+])
+def test_usage_errors_are_one_line(capsys, argv, fragments):
+    assert_usage_error(*run(capsys, "sweep", *argv), *fragments)
+
+
+def test_out_file_of_another_sweep_is_refused(swept, capsys):
+    _, _, _, d = swept
+    code, out, err = run(capsys, "sweep", "--grid", "gamma=1.5,1.53", "--grid", "B1=8,7.8",
+                         "--tie", "B2=B1", "--workers", "1", "--out", str(d / "map.nc"))
+    assert_usage_error(code, out, err, "holds a sweep with another grid")
