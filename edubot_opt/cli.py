@@ -1183,8 +1183,11 @@ def add_sweep_parser(sub) -> None:
                     help="conservative model: energy of the gait in J (default E0 of the "
                     "preset; or sweep --grid energy=...)")
     sp.add_argument("--restart-stride", type=int, default=4, metavar="N",
-                    help="from-scratch restarts on every N-th grid index in parts no region "
-                    "reaches (default 4; 1: every such point; 0: none)")
+                    help="if the start point has no gait, solve from scratch on every N-th "
+                    "grid index until a gait is found (default 4; 1: every point; 0: never)")
+    sp.add_argument("--islands", action="store_true",
+                    help="also look for regions not connected to the ones found (from-scratch "
+                    "restarts on the --restart-stride lattice; costly)")
     sp.add_argument("--fallback", action="store_true",
                     help="where every neighbour seed fails, also try the gait from scratch "
                     "(slower at the borders of the gait's regions)")
@@ -1294,6 +1297,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     options = SweepOptions(
         workers=args.workers or 0, scheduler=args.scheduler,
         backend="dask" if args.scheduler else "auto", restart_stride=args.restart_stride,
+        islands=args.islands,
         fallback=args.fallback, verify=args.verify, max_points=args.max_points or 0)
 
     bar = None

@@ -28,10 +28,11 @@ Gaits are found along their connected regions, in *fronts*:
 * a point that was only tried from scratch (a start or restart point) and
   failed stays open to seeds from converged neighbours: the named seed's
   failure is not the last word where a region reaches the point;
-* when no front is left, points of a coarse lattice (every ``restart_stride``-th
-  index along each axis) that no region has reached are solved from scratch,
-  which finds regions not connected to the first; points still unreached at
-  the end are recorded as ``no_gait`` with that reason.
+* when no front is left and nothing has converged yet (the start failed), the
+  points of a coarse lattice (every ``restart_stride``-th index along each
+  axis) are solved from scratch; with ``islands`` this is done whenever the
+  found regions are exhausted, which finds regions not connected to the first.
+  Points still unreached at the end are recorded as ``no_gait`` with that reason.
 
 All points of a front are independent, so a front is dispatched in parallel:
 in-process (``serial``), to a local process pool (``processes``, the default,
@@ -472,7 +473,12 @@ class SweepOptions:
     restart_stride
         Lattice of from-scratch restarts in unreached parts of the grid (every
         ``restart_stride``-th index along each axis; 1: every unreached point;
-        0: none, only the start points).
+        0: none, only the start points). Without ``islands`` they are tried only
+        while no gait has been found (the start points failed).
+    islands
+        Also look for regions not connected to the ones found: restart on the
+        lattice whenever the found regions are exhausted (costly: a search from
+        scratch at every unreached lattice point).
     verify
         Admissibility check of every point: ``'full'`` (fine grid plus an
         independent adaptive simulation) or ``'fast'`` (fine grid only).
@@ -497,6 +503,7 @@ class SweepOptions:
     rediscover: bool = True
     fallback: bool = False
     restart_stride: int = 4
+    islands: bool = False
     verify: str = "full"
     checkpoint_seconds: float = 30.0
     chunks_per_worker: int = 4
@@ -517,6 +524,7 @@ class SweepOptions:
         check_range(o, "connect_timeout", self.connect_timeout, 0.0, lower_strict=True)
         check_choice(o, "rediscover", self.rediscover, (True, False))
         check_choice(o, "fallback", self.fallback, (True, False))
+        check_choice(o, "islands", self.islands, (True, False))
         if self.scheduler is not None and (not isinstance(self.scheduler, str)
                                            or not self.scheduler.strip()):
             raise OptionError(f"SweepOptions.scheduler = {self.scheduler!r} is invalid: must be "
@@ -846,6 +854,14 @@ def _digest(doc: dict) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def warm_up(doc: dict) -> int:
+    """Import the solver stack and rebuild the problem in this process (pool start-up)."""
+    key = _digest(doc)
+    if key not in _WORKERS:
+        _WORKERS[key] = _Worker(doc)
+    return os.getpid()
+
+
 def solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
     """Solve a list of points in this process (the task function of every backend).
 
@@ -894,6 +910,10 @@ class _PoolBackend:
         # spawn: no fork of a process holding solver threads, tqdm's monitor or a Dask loop
         return cf.ProcessPoolExecutor(max_workers=self.workers,
                                       mp_context=multiprocessing.get_context("spawn"))
+
+    def warm(self, doc) -> None:
+        """Start the worker processes now (they import while this process works)."""
+        self._warming = [self.executor.submit(warm_up, doc) for _ in range(self.workers)]
 
     def run(self, doc, chunks):
         import concurrent.futures as cf
@@ -1545,7 +1565,7 @@ def run_sweep(
         fresh = [i for i in start_pts if pending[i]]
         if fresh and nxt == 0:
             return "scratch", 0, fresh
-        if opt.restart_stride:
+        if opt.restart_stride and (opt.islands or not np.any(conv)):
             s = opt.restart_stride
             idx = np.array(np.unravel_index(np.arange(n), shape))
             on = pending & np.all(idx % s == 0, axis=0)
@@ -1579,6 +1599,7 @@ def run_sweep(
             backend = _SerialBackend()
         elif backend_name == "processes":
             backend = _PoolBackend(opt.n_workers(), executor)
+            backend.warm(doc)
         else:
             backend = _DaskBackend(opt.scheduler, client, opt.connect_timeout)
         while True:
@@ -1591,7 +1612,7 @@ def run_sweep(
                         "not reached: no converged neighbour (the gait's regions found do not "
                         "extend here)" + (f", and no gait from scratch on the restart lattice "
                                           f"(stride {opt.restart_stride})"
-                                          if opt.restart_stride else ""))
+                                          if opt.restart_stride and opt.islands else ""))
                     store.floats["computed_at"][i] = time.time()
                 store.front = None
                 complete = True
@@ -1603,7 +1624,10 @@ def run_sweep(
             store.front = {"kind": kind, "wave": wave, "points": front[2]}
             tasks = tasks_for(kind, wave, pts)
             chunks = _chunks(tasks, backend.workers * opt.chunks_per_worker)
-            for chunk, res in backend.run(doc, chunks):
+            # a lone start point is solved here while the workers start up (same code,
+            # same numbers); everything after it goes to the backend
+            runner = _SerialBackend() if kind == "scratch" and len(tasks) == 1 else backend
+            for chunk, res in runner.run(doc, chunks):
                 if isinstance(res, Exception):
                     text = f"{type(res).__name__}: {' '.join(str(res).split())}"
                     res = [PointOutcome(t.index, Status.FAILED, f"task failed: {text}")
