@@ -16,10 +16,12 @@ Gaits are found along their connected regions, in *fronts*:
   (a named gait finder such as ``edubot_gait``, or a section state);
 * every later point is warm-started from the decision vector of an already
   converged neighbour (one grid step along one axis), with the neighbour's
-  cached :class:`~edubot_opt.solve.GaitSolver`; if that fails, the event
-  sequence is re-discovered by simulating from the neighbour's section state
-  at the new parameters (the gait may have changed sequence), and the next
-  neighbour is tried;
+  cached :class:`~edubot_opt.solve.GaitSolver`; if Newton does not converge
+  in one grid step, the neighbour's parameters are walked to the point's in
+  ``substeps`` natural-parameter steps; if that fails too, the BVP is re-posed
+  in the event words the gait may have changed to (simulated from the nearest
+  section state, or the old word with the offending events reordered, as at a
+  sequence change of a continuation), and the next neighbour is tried;
 * a point belongs to front ``k + 1`` when its nearest converged neighbours are
   of front ``k``; only those seed it, in order of their flat grid index. The
   seeds therefore never depend on which worker finished first: every backend
