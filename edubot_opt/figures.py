@@ -183,8 +183,8 @@ def plot_perturbations(runs: Mapping[float, PerturbationResult]) -> Figure:
             mid = 0.5 * (edges[j] + edges[j + 1]) + 0.5
             extras = ([f"period {sgl.period}"] if sgl.period else []) + \
                 ([f"{sgl.lands_first} first"] if sgl.lands_first else [])
-            b.text(mid, 1.02, sgl.label + (f" ({', '.join(extras)})" if extras else ""),
-                   transform=b.get_xaxis_transform(), ha="center", va="bottom", fontsize=8)
+            b.text(mid, 1.02, sgl.label + (f"\n({', '.join(extras)})" if extras else ""),
+                   transform=b.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
         ith = 1  # chart (hd, th, thd)
         if len(n):
             for spring, color in _SPRING_COLORS.items():

@@ -238,6 +238,10 @@ EDUBOT = register_preset(
 )
 
 
+# the calibrated preset edubot-paper lives in its own module; importing it registers it
+from . import edubot_presets  # noqa: E402, F401
+
+
 # --------------------------------------------------------------------- helpers
 def static_equilibrium(params) -> np.ndarray:
     """Static rest state of eq. 8 (both legs down, in assignment A)."""
@@ -328,6 +332,8 @@ GAIT_SEEDS: dict[tuple[str, str], tuple[GaitSeed, ...]] = {
     ("damped", "dominant"): (
         # fixed point (-0.32151403, 0.01986953, -0.77409563), stable (|l| = 0.796)
         GaitSeed((-0.32, 0.02, -0.77), "TD1 TD2 MC2 MC1 LO1 LO2 TD2"),
+        # edubot-paper: (-0.12611691, 0.04979630, -0.09683128), stable (|l| = 0.555)
+        GaitSeed((-0.126, 0.050, -0.097), "TD1 TD2 MC2 MC1 LO1 LO2 TD2"),
         GaitSeed((-0.32, 0.02, -0.77), None, settle=30),
         GaitSeed(None, None, settle=40),
     ),
@@ -335,6 +341,9 @@ GAIT_SEEDS: dict[tuple[str, str], tuple[GaitSeed, ...]] = {
         # fixed point (-0.14630227, -0.25684926, -1.92221829), unstable (-2.188): the
         # stiff leg lands, lifts off and lands again during the soft leg's stance
         GaitSeed((-0.1463, -0.2568, -1.9222), "TD2 MC2 TD1 LO2 TD2 MC1 MC2 LO2 LO1 TD1"),
+        # edubot-paper: (-0.21838664, -0.06865537, -0.92208082), stable (|l| = 0.695),
+        # one stance per leg, stiff leg first
+        GaitSeed((-0.218, -0.069, -0.922), "TD2 TD1 MC1 MC2 LO2 LO1 TD1"),
         # no gait with one stance per leg lands first on k2 (see edubot_gait's notes)
         GaitSeed((-0.32, -0.02, 0.77), "TD2 TD1 MC1 MC2 LO2 LO1 TD1"),
         GaitSeed((-0.59, -0.05, 0.0), None, settle=30),
