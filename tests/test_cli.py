@@ -8,27 +8,12 @@ import subprocess
 import sys
 
 import pytest
+from cli_helpers import assert_usage_error, run
 
-from edubot_opt.cli import EXIT_STOPPED, EXIT_USAGE, build_parser, main, model_from_args
+from edubot_opt.cli import EXIT_STOPPED, build_parser, model_from_args
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset, A frame
 FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_usage_error(code, out, err, *fragments):
-    assert code == EXIT_USAGE
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("edubot-opt: error: ")
-    assert "Traceback" not in err
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 # ------------------------------------------------------------ usage errors

@@ -15,31 +15,15 @@ import math
 import matplotlib
 import numpy as np
 import pytest
+from cli_helpers import assert_usage_error, run
 
 from edubot_opt import cli
-from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, EXIT_USAGE, main
+from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, main
 from edubot_opt.continuation import Branch, BranchPoint, ContinuationOptions, SpecialPoint
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset (see test_cli.py)
 FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)
 DOMINANT = ["TD1", "TD2", "MC2", "MC1", "LO1", "LO2", "TD2"]
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_usage_error(code, out, err, *fragments):
-    assert code == EXIT_USAGE
-    assert out == ""
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("edubot-opt: error: ")
-    assert "Traceback" not in err
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 # ------------------------------------------------------------ one short branch

@@ -11,30 +11,14 @@ import json
 
 import numpy as np
 import pytest
+from cli_helpers import assert_usage_error, run
 
-from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, EXIT_USAGE, main
+from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, main
 from edubot_opt.sweep import Status, load_sweep
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset (README)
 FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)
 GRID = ["--grid", "gamma=1.5,1.52", "--grid", "B1=8,7.8", "--tie", "B2=B1"]
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_usage_error(code, out, err, *fragments):
-    assert code == EXIT_USAGE, err
-    assert out == ""
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("edubot-opt: error: ")
-    assert "Traceback" not in err
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")

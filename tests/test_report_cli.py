@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 import pytest
+from cli_helpers import assert_usage_error, run
 from edubot_opt_problems.edubot import (
     EDUBOT,
     default_energy,
@@ -16,7 +17,7 @@ from edubot_opt_problems.edubot import (
     edubot_model,
 )
 
-from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, EXIT_USAGE, main
+from edubot_opt.cli import EXIT_OK, EXIT_STOPPED
 from edubot_opt.errors import GaitError
 from edubot_opt.report import confirm_by_simulation, stability_report
 
@@ -51,22 +52,6 @@ def conservative():
     sol = edubot_gait(system, p, "dominant")
     assert sol.success, sol.message
     return sol
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_usage_error(code, out, err, *fragments):
-    assert code == EXIT_USAGE
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("edubot-opt: error: ")
-    assert "Traceback" not in err
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 # ------------------------------------------------------------ named gaits
