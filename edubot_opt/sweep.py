@@ -1147,7 +1147,7 @@ class _Store:
             v[k] = (dims, grid(arr))
         v["solve_time"] = (dims, grid(self.floats["solve_time"]), {"units": "s"})
         v["computed_at"] = (dims, grid(self.floats["computed_at"]),
-                            {"units": "s since 1970-01-01 (UTC)"})
+                            {"units": "s", "long_name": "Unix time (UTC) the point was solved"})
         units = {s.name: s.unit for s in sys.states}
         for k, arr in self.measures.items():
             attrs = {}

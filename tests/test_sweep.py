@@ -131,6 +131,12 @@ def test_file_is_netcdf3_and_loads_back(rw_full):
     assert ds.attrs["schema"] == "edubot_opt.sweep" and ds.attrs["complete"] == 1
     assert list(ds.status.dims) == ["alpha", "gamma"]
     assert ds.status.attrs["flag_meanings"].split() == [s.label for s in Status]
+    # a user opens it with plain xarray, default decoding included
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="scipy") as plain:
+        np.testing.assert_array_equal(plain.status.values, ds.status.values)
+        np.testing.assert_array_equal(plain.computed_at.values, ds.computed_at.values)
 
 
 # ===================================================================== resume
