@@ -223,6 +223,40 @@ for B1 in sorted(band):
     print(f"  B1 = {B1:5.2f} (B2 = {2 * B1:5.2f}): both gaits stable for {text}")
 
 # %% [markdown]
+# The same map from a different code path: `edubot_opt.sweep.run_sweep` (the
+# engine behind `edubot-opt sweep`) seeds every grid point from the decision
+# vector of a converged neighbour instead of continuing in `gamma` row by row.
+# On a small grid around the preset both must give the same gaits.
+
+# %%
+from edubot_opt.sweep import (  # noqa: E402
+    GaitSpec,
+    Status,
+    SweepOptions,
+    SweepProblem,
+    parse_grid,
+    parse_tie,
+    run_sweep,
+)
+
+FINDER = "edubot_opt_problems.edubot:edubot_gait"
+grid = [parse_grid("gamma=1.53:1.58:6"), parse_grid("B1=7.5,8,8.5")]
+worst = 0.0
+for name, first in (("dominant", "TD1"), ("suppressed", "TD2")):
+    prob = SweepProblem(damped, GaitSpec(name, finder=FINDER, first_event=first),
+                        preset="edubot-paper", roll_state="th")
+    ds = run_sweep(prob, grid, [parse_tie("B2=2*B1")], SweepOptions(workers=1)).dataset
+    for g in ds.gamma.values:
+        rec = band.get(8.0, {}).get(round(float(g), 2), {}).get(name)
+        pt = ds.sel(gamma=g, B1=8.0)
+        if rec is None or int(pt.status) != int(Status.CONVERGED):
+            continue
+        d = float(np.max(np.abs(pt.q0.values - rec.q0)))
+        worst = max(worst, d)
+        assert bool(pt.stable) == rec.stable and d < 1e-8, (name, float(g), d)
+print(f"run_sweep vs the gamma continuation at B1 = 8: largest touchdown difference {worst:.1e}")
+
+# %% [markdown]
 # ## 3. Stage 2: the claims table at points of the band
 #
 # At every third `gamma` of each row's coexistence window (every point of the
