@@ -287,8 +287,8 @@ def claims_at(point):
             "kicks_1000_other_phase": " ".join(kinds2.get(1000.0, [])),
             "kicks_1500_other_phase": " ".join(kinds2.get(1500.0, [])),
             "dominant_k1_last": float(k[-1]) if len(k) else math.nan,
-            "roll_deg_k1_1000": float(roll[0]) if len(roll) else math.nan,
-            "roll_deg_k1_last": float(roll[-1]) if len(roll) else math.nan}
+            "roll_deg_k1_1000": round(float(roll[0]), 4) if len(roll) else math.nan,
+            "roll_deg_k1_last": round(float(roll[-1]), 4) if len(roll) else math.nan}
 
 
 def stage2_points(band):
