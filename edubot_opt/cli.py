@@ -1402,8 +1402,9 @@ def add_figures_parser(sub) -> None:
     fp.add_argument("--out", default="figures", metavar="DIR",
                     help="output directory (default: ./figures)")
     fp.add_argument("--quick", action="store_true", help="coarser grids, no continuation")
-    fp.add_argument("--preset", default="edubot", metavar="NAME",
-                    help="parameter preset (default: edubot); k1 = 1000, k2 = 2000 on top")
+    fp.add_argument("--preset", default="edubot-paper", metavar="NAME",
+                    help="parameter preset (default: edubot-paper, calibrated to the paper's "
+                    "claims; edubot: the MODEL_NOTES values); k1 = 1000, k2 = 2000 on top")
     fp.add_argument("--json", action="store_true",
                     help="print one JSON object (files, claims) instead of text")
     fp.set_defaults(handler=cmd_figures)

@@ -550,7 +550,7 @@ def _force_trajectories(results: PaperResults) -> list[GaitTrajectory]:
     return [results.trajectories[k] for k in chosen]
 
 
-def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = "edubot",
+def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = "edubot-paper",
                  results: PaperResults | None = None, log=None,
                  formats: Sequence[str] = ("png", "pdf"), dpi: int = 150) -> FiguresResult:
     """Regenerate every figure and ``summary.md`` in ``out_dir``.
@@ -562,7 +562,9 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
     quick
         Coarser sweep, fewer seeds, no continuation (for CI).
     preset
-        Parameter preset name; ``k1 = 1000``, ``k2 = 2000`` N/m are set on top.
+        Parameter preset name (default ``edubot-paper``, calibrated to the paper's
+        claims; ``edubot``: the MODEL_NOTES values); ``k1 = 1000``, ``k2 = 2000``
+        N/m are set on top.
     results
         Precomputed :func:`~edubot_opt.paper.compute_results` output (skips the analysis).
     log

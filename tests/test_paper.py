@@ -426,7 +426,7 @@ def test_make_figures_from_results(tmp_path):
 @pytest.mark.slow
 def test_make_figures_quick_end_to_end(tmp_path):
     """The full quick run for the edubot preset (about a minute)."""
-    fr = make_figures(tmp_path, quick=True)
+    fr = make_figures(tmp_path, quick=True, preset="edubot")
     v = {c.key: c for c in fr.claims}
     assert v["i"].verdict == "holds" and "1.3368" in v["i"].evidence
     assert v["iii"].verdict == "holds"
