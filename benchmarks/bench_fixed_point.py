@@ -45,7 +45,7 @@ import sys  # noqa: E402
 
 import numpy as np  # noqa: E402
 from edubot_opt_problems.edubot import EDUBOT, edubot_model  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
+from plain_edubot import PlainReturnMap  # noqa: E402
 from scipy.optimize import root  # noqa: E402
 
 from edubot_opt import SimOptions  # noqa: E402
@@ -77,99 +77,7 @@ TARGET_WARM_S = 0.020  # warm: discover + guess + solve
 
 
 # =========================================================== baseline: plain scipy
-# Everything in this section is self-contained (math, numpy, scipy only).
-class PlainReturnMap:
-    """Mirrored half-stride return map of the damped EduBot, written by hand.
-
-    ``P(q)`` maps section coordinates ``q = (hd, th, thd)`` (pre-touchdown state
-    ``(l0 + w sin|th|, hd, th, thd)``, tripod assignment A: leg 1 carries ``k1, B1``) to the
-    coordinates of the next touchdown after the mirror ``(h, hd, th, thd) -> (h, hd, -th, -thd)``.
-    Leg ``i`` touches down when its compression ``x_i`` crosses 0 upward, stiffens to
-    ``gamma k`` when ``xd_i`` crosses 0 downward (maximum compression) and lifts off when
-    ``x_i`` crosses 0 downward; the springs swap sides in every flight phase.
-    """
-
-    def __init__(self, v, rtol, atol, t_max=T_MAX):
-        self.rtol, self.atol, self.t_max = rtol, atol, t_max
-        self.nfev = 0
-        self.names: list[str] = []
-        M, J, w, l0, g = v["M"], v["J"], v["w"], v["l0"], v["g"]
-        k = {1: v["k1"], 2: v["k2"]}
-        B = {1: v["B1"], 2: v["B2"]}
-        gam = v["gamma"]
-        self.l0, self.w = l0, w
-        # assignment A: leg 1 carries the k1 spring; B: leg 1 carries k2
-        spring = {("A", 1): 1, ("A", 2): 2, ("B", 1): 2, ("B", 2): 1}
-
-        def make_rhs(a, p1, p2):
-            legs = []
-            for leg, ph in ((1, p1), (2, p2)):
-                j = spring[(a, leg)]
-                if ph == "air":
-                    legs.append((0.0, 0.0))
-                else:
-                    legs.append((gam * k[j] if ph == "ext" else k[j], B[j]))
-            (ka, ba), (kb, bb) = legs
-
-            def rhs(t, z):
-                h, hd, th, thd = z
-                s, c = math.sin(th), math.cos(th)
-                f1 = ka * (l0 - h + w * s) + ba * (-hd + w * c * thd)
-                f2 = kb * (l0 - h - w * s) + bb * (-hd - w * c * thd)
-                return np.array([hd, -g + (f1 + f2) / M, thd, w * c * (f2 - f1) / J])
-
-            return rhs
-
-        phases = ("air", "comp", "ext")
-        self.rhs = {(a, p1, p2): make_rhs(a, p1, p2)
-                    for a in "AB" for p1 in phases for p2 in phases}
-
-        def event(fn, direction):
-            fn.terminal, fn.direction = True, direction
-            return fn
-
-        def compression(sgn):  # x_i = l0 - (h -+ w sin th)
-            return lambda t, z: l0 - z[0] + sgn * w * math.sin(z[2])
-
-        def compression_rate(sgn):
-            return lambda t, z: -z[1] + sgn * w * math.cos(z[2]) * z[3]
-
-        self.events = {}
-        for leg, sgn in ((1, 1.0), (2, -1.0)):
-            self.events[("TD", leg)] = event(compression(sgn), +1)
-            self.events[("MC", leg)] = event(compression_rate(sgn), -1)
-            self.events[("LO", leg)] = event(compression(sgn), -1)
-        self.terminals = [event(lambda t, z: math.cos(z[2]), -1),  # rolled over
-                          event(lambda t, z: z[0], -1)]  # body hit the ground
-
-    def __call__(self, q):
-        self.nfev += 1
-        hd, th, thd = q
-        z = np.array([self.l0 + self.w * math.sin(abs(th)), hd, th, thd])
-        # the leg that is on its touchdown guard lands at t = 0
-        phase = ["comp" if th >= 0 else "air", "comp" if th <= 0 else "air"]
-        names = [f"TD{leg}" for leg in (1, 2) if phase[leg - 1] == "comp"]
-        a, t = "A", 0.0
-        watch = {"air": "TD", "comp": "MC", "ext": "LO"}
-        while True:
-            kinds = [(watch[phase[0]], 1), (watch[phase[1]], 2)]
-            evs = [self.events[kd] for kd in kinds] + self.terminals
-            sol = solve_ivp(self.rhs[(a, *phase)], (t, t + self.t_max), z, method="DOP853",
-                            rtol=self.rtol, atol=self.atol, events=evs)
-            if sol.status != 1:
-                raise RuntimeError(f"no event in {a}:{phase} ({sol.message})")
-            te, i = min((tt[0], i) for i, tt in enumerate(sol.t_events) if len(tt))
-            if i >= len(kinds):
-                raise RuntimeError(f"terminal condition at t = {te:.6g}")
-            kind, leg = kinds[i]
-            t, z = float(te), sol.y_events[i][0].copy()
-            names.append(f"{kind}{leg}")
-            if kind == "TD" and phase == ["air", "air"]:
-                self.names = names
-                return np.array([z[1], -z[2], -z[3]])  # next touchdown, mirrored
-            phase[leg - 1] = {"TD": "comp", "MC": "ext", "LO": "air"}[kind]
-            if phase == ["air", "air"]:  # flight: the tripods swap
-                a = "B" if a == "A" else "A"
+# PlainReturnMap (benchmarks/plain_edubot.py): math, numpy and scipy only.
 
 
 def baseline_fixed_point(v, q_seed, rtol=BASE_RTOL, atol=BASE_ATOL, xtol=BASE_XTOL):

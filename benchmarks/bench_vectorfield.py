@@ -15,7 +15,7 @@ the paper's Appendix C (MATLAB ``ode45``, tolerance 1e-8): a hand-written
 ``math``/NumPy right-hand side per regime, one ``scipy.integrate.solve_ivp`` call
 (DOP853, ``rtol = 1e-8``, ``atol = 1e-10``) per regime with terminal, directed
 events (touchdown, maximum compression, liftoff, roll-over, body on the ground),
-in a plain Python loop over the 900 grid points.
+in a plain Python loop over the 900 grid points (`benchmarks/plain_edubot.py`).
 
 Ours: :class:`edubot_opt.batch.BatchReturnMap` (fixed-step DOP853, h = 4 ms,
 Newton event location, one ``Function.map(900, 'thread', 2)`` call), evaluated
@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_model, hd_at_energy
-from scipy.integrate import solve_ivp
+from plain_edubot import PlainReturnMap
 
 from edubot_opt.batch import BatchReturnMap
 from edubot_opt.returnmap import ReturnMap
@@ -54,102 +54,6 @@ Q_STAR = np.array([-0.32151403, 0.01986953, -0.77409563])
 #: the conservative gait at E0 (tests/test_bvp.py)
 Q_STAR_CONSERVATIVE = np.array([-0.42350133, 0.10516732, -1.36589942])
 TH_RANGE, THD_RANGE = (-0.2, 0.2), (-3.0, 3.0)
-
-
-# ----------------------------------------------------------------- plain scipy
-def plain_return(q, v, damped):
-    """Mirrored next touchdown ``(hd, th, thd)`` from ``q``, or ``None`` (no return).
-
-    Returns ``(q_next or None, outcome)`` with outcome ``'returned'``,
-    ``'roll_over'``, ``'body_ground'`` or ``'time_limit'``.
-    """
-    M, J, w, l0, g = v["M"], v["J"], v["w"], v["l0"], v["g"]
-    k = {1: v["k1"], 2: v["k2"]}
-    B = {1: v["B1"], 2: v["B2"]} if damped else {1: 0.0, 2: 0.0}
-    gam = v["gamma"] if damped else 1.0
-    stance = "comp" if damped else "stance"
-    # assignment A: leg 1 carries the k1 spring; B: leg 1 carries k2
-    spring = {("A", 1): 1, ("A", 2): 2, ("B", 1): 2, ("B", 2): 1}
-
-    def make_rhs(a, phase):
-        legs = []
-        for leg in (1, 2):
-            j = spring[(a, leg)]
-            if phase[leg - 1] == "air":
-                legs.append((0.0, 0.0))
-            else:
-                legs.append((gam * k[j] if phase[leg - 1] == "ext" else k[j], B[j]))
-        (ka, ba), (kb, bb) = legs
-
-        def rhs(t, z):
-            h, hd, th, thd = z
-            s, c = math.sin(th), math.cos(th)
-            f1 = ka * (l0 - h + w * s) + ba * (-hd + w * c * thd)
-            f2 = kb * (l0 - h - w * s) + bb * (-hd - w * c * thd)
-            return np.array([hd, -g + (f1 + f2) / M, thd, w * c * (f2 - f1) / J])
-
-        return rhs
-
-    def comp(leg):
-        sgn = 1.0 if leg == 1 else -1.0  # x_i = l0 - (h -+ w sin th)
-        return lambda t, z: l0 - z[0] + sgn * w * math.sin(z[2])
-
-    def comp_rate(leg):
-        sgn = 1.0 if leg == 1 else -1.0
-        return lambda t, z: -z[1] + sgn * w * math.cos(z[2]) * z[3]
-
-    def event(fn, direction):
-        # a guard that has just fired sits on zero at the restart time t0: solve_ivp
-        # would find it again there (a zero-length Zeno loop), so report it off zero
-        def ev(tt, z):
-            g = fn(tt, z)
-            return -direction * max(abs(g), 1e-300) if tt == t else g
-
-        ev.terminal, ev.direction = True, direction
-        return ev
-
-    def roll_over(tt, z):
-        return math.cos(z[2])
-
-    def body_ground(tt, z):
-        return z[0]
-
-    hd, th, thd = q
-    z = np.array([l0 + w * math.sin(abs(th)), hd, th, thd])
-    a, phase, t = "A", ["air", "air"], 0.0
-    # the start state is on the section: a leg on zero compression moving down lands now
-    for leg in (1, 2):
-        if abs(comp(leg)(0, z)) <= 1e-12 and comp_rate(leg)(0, z) > 0:
-            phase[leg - 1] = stance
-    while True:
-        evs, labels = [], []
-        for leg in (1, 2):
-            ph = phase[leg - 1]
-            if ph == "air":
-                evs.append(event(comp(leg), +1))
-                labels.append(("TD", leg))
-            elif ph == "comp" and damped:
-                evs.append(event(comp_rate(leg), -1))
-                labels.append(("MC", leg))
-            else:
-                evs.append(event(comp(leg), -1))
-                labels.append(("LO", leg))
-        evs += [event(roll_over, -1), event(body_ground, -1)]
-        labels += [("roll_over", 0), ("body_ground", 0)]
-        sol = solve_ivp(make_rhs(a, phase), (t, T_MAX), z, method="DOP853", rtol=RTOL,
-                        atol=ATOL, events=evs)
-        if sol.status == 0:
-            return None, "time_limit"
-        te, i = min((tt[0], i) for i, tt in enumerate(sol.t_events) if len(tt))
-        kind, leg = labels[i]
-        if leg == 0:
-            return None, kind
-        t, z = float(te), sol.y_events[i][0].copy()
-        if kind == "TD" and phase == ["air", "air"]:
-            return np.array([z[1], -z[2], -z[3]]), "returned"  # mirrored (hd, th, thd)
-        phase[leg - 1] = {"TD": stance, "MC": "ext", "LO": "air"}[kind]
-        if phase == ["air", "air"]:  # flight: the tripods swap
-            a = "B" if a == "A" else "A"
 
 
 # ------------------------------------------------------------------- timing
@@ -199,10 +103,11 @@ def run_field(label, variant, v, n, repeats, hd_slice=None, energy=None, grid_re
           f"th in {TH_RANGE} rad, thd in {THD_RANGE} rad/s")
 
     t0, c0 = time.perf_counter(), time.process_time()
-    base = [plain_return(q, v, variant == "damped") for q in Q]
+    plain = PlainReturnMap(v, RTOL, ATOL, T_MAX, damped=variant == "damped")
+    base = [plain.evaluate(q).q for q in Q]
     t_base, c_base = time.perf_counter() - t0, time.process_time() - c0
-    ok_b = np.array([b[0] is not None for b in base])
-    Qb = np.array([b[0] if b[0] is not None else np.full(3, np.nan) for b in base])
+    ok_b = np.array([b is not None for b in base])
+    Qb = np.array([b if b is not None else np.full(3, np.nan) for b in base])
 
     rows = []
     for name, compile_ in (("batch, CasADi VM", False), ("batch, compiled C", True)):
