@@ -47,7 +47,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 import weakref
 from collections.abc import Callable, Mapping, Sequence
@@ -1004,18 +1003,3 @@ def control_main(args: argparse.Namespace) -> int:
     print("result  " + ("closed loop confirmed in the nonlinear simulation" if rep.success
                         else f"closed loop NOT confirmed: {cl.message}"))
     return 0 if rep.success else 4
-
-
-def main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - manual use
-    """Stand-alone ``python -m edubot_opt.control`` until the command is hooked into the CLI."""
-    from .cli import _Parser, add_common_options
-
-    parser = _Parser(prog="edubot-opt")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_control_parser(sub, add_common_options)
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
-    return int(args.handler(args))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

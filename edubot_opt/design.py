@@ -57,7 +57,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 import weakref
 from collections.abc import Callable, Mapping, Sequence
@@ -958,16 +957,6 @@ def _data_item(text: str) -> tuple[float, ...]:
     return vals
 
 
-def _finite(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return v
-
-
 #: default bounds of the free parameters (relative to the start value when not listed)
 DEFAULT_BOUNDS = {"k1": (500.0, 1900.0), "k2": (1100.0, 4000.0), "gamma": (1.0, 3.0),
                   "B1": (0.0, 30.0), "B2": (0.0, 30.0)}
@@ -978,6 +967,7 @@ def add_design_parser(subparsers, add_common: Callable[[argparse.ArgumentParser]
 
     Returns the new subparser; its handler is :func:`design_main`.
     """
+    from .cli import _finite_float as _finite
     dp = subparsers.add_parser(
         "optimize",
         help="optimise a gait and model parameters together (IPOPT), verified afterwards",
@@ -1078,18 +1068,3 @@ def design_main(args: argparse.Namespace) -> int:
               f"return error {ver.return_error:.3g}; max roll {ver.max_roll:.10g} rad")
     print(f"result  {res.message}")
     return 0 if res.success else 4
-
-
-def main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - manual use
-    """Stand-alone ``python -m edubot_opt.design`` until the command is hooked into the CLI."""
-    from .cli import _Parser, add_common_options
-
-    parser = _Parser(prog="edubot-opt")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_design_parser(sub, add_common_options)
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
-    return int(args.handler(args))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
