@@ -7,7 +7,7 @@ EduBot with energy addition (``edubot_model("damped")``, preset ``edubot``), fro
 the seed ``q = (hd, th, thd) = (-0.32, 0.02, -0.77)`` on the touchdown section
 ``h = l0 + w sin|th|``; the gait is the dominant one (lands on the soft leg first).
 
-* ours, warm: the :class:`~edubot_opt.solve.GaitSolver` is built beforehand; timed are
+* ours, warm: the :class:`~edubot_opt.orbit.solve.GaitSolver` is built beforehand; timed are
   ``discover`` + ``bvp.guess_from_simulation`` + ``solve`` (the full way from the seed) and
   ``solve`` alone (IPOPT plus the built-in verification), best of N after a warm-up;
 * ours, cold: the same including building the ``GaitSolver`` (CasADi/IPOPT setup), in this
@@ -49,10 +49,10 @@ from plain_edubot import PlainReturnMap  # noqa: E402
 from scipy.optimize import root  # noqa: E402
 
 from edubot_opt import SimOptions  # noqa: E402
-from edubot_opt.gaits import discover  # noqa: E402
-from edubot_opt.returnmap import ReturnMap  # noqa: E402
-from edubot_opt.solve import GaitSolver  # noqa: E402
-from edubot_opt.transcription import TranscriptionOptions  # noqa: E402
+from edubot_opt.orbit.gaits import discover  # noqa: E402
+from edubot_opt.orbit.solve import GaitSolver  # noqa: E402
+from edubot_opt.orbit.transcription import TranscriptionOptions  # noqa: E402
+from edubot_opt.sim.returnmap import ReturnMap  # noqa: E402
 
 _T_IMPORTED = time.perf_counter()
 

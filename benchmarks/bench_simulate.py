@@ -23,7 +23,7 @@ from edubot_opt_problems.edubot import EDUBOT, edubot_model
 from plain_edubot import PlainReturnMap
 
 from edubot_opt import SimOptions
-from edubot_opt.returnmap import ReturnMap
+from edubot_opt.sim.returnmap import ReturnMap
 
 RTOL, ATOL, T_MAX = 1e-10, 1e-12, 5.0
 #: mirrored half-stride fixed point (hd, th, thd) of the damped edubot preset, A frame

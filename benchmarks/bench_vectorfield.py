@@ -17,7 +17,7 @@ the paper's Appendix C (MATLAB ``ode45``, tolerance 1e-8): a hand-written
 events (touchdown, maximum compression, liftoff, roll-over, body on the ground),
 in a plain Python loop over the 900 grid points (`benchmarks/plain_edubot.py`).
 
-Ours: :class:`edubot_opt.batch.BatchReturnMap` (fixed-step DOP853, h = 4 ms,
+Ours: :class:`edubot_opt.sim.batch.BatchReturnMap` (fixed-step DOP853, h = 4 ms,
 Newton event location, one ``Function.map(900, 'thread', 2)`` call), evaluated
 by CasADi's virtual machine and as compiled C (``compile=True``: generated C
 code, ``cc -O2``, cached under ``$EDUBOT_OPT_CACHE`` or ``~/.cache/edubot_opt``;
@@ -43,10 +43,10 @@ import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_model, hd_at_energy
 from plain_edubot import PlainReturnMap
 
-from edubot_opt.batch import BatchReturnMap
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.vectorfield import vector_field
+from edubot_opt.sim.batch import BatchReturnMap
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
+from edubot_opt.study.vectorfield import vector_field
 
 RTOL, ATOL, T_MAX = 1e-8, 1e-10, 1.0
 #: mirrored half-stride fixed point (hd, th, thd) of the damped edubot preset
@@ -83,7 +83,7 @@ def grid(system, v, n, hd_slice=None, energy=None):
 
 
 def reference(system, v, Q, max_step=math.inf):
-    """Adaptive return map (edubot_opt.returnmap, DOP853 rtol 1e-12) of each row of ``Q``."""
+    """Adaptive return map (edubot_opt.sim.returnmap, DOP853 rtol 1e-12) of each row of ``Q``."""
     rm = ReturnMap(system, v, options=SimOptions(rtol=1e-12, atol=1e-14, t_max=T_MAX,
                                                  max_step=max_step))
     out = [rm.evaluate(q) for q in Q]

@@ -1,11 +1,11 @@
 """edubot_opt: exact periodic gaits of hybrid legged-locomotion models.
 
-Layers: :mod:`~edubot_opt.hybrid` (model description), :mod:`~edubot_opt.simulate`
-(event-driven simulation), :mod:`~edubot_opt.returnmap` (Poincaré maps),
-:mod:`~edubot_opt.params` (presets), :mod:`~edubot_opt.cli` (command line).
+Layers: :mod:`~edubot_opt.model.hybrid` (model description), :mod:`~edubot_opt.sim.simulate`
+(event-driven simulation), :mod:`~edubot_opt.sim.returnmap` (Poincaré maps),
+:mod:`~edubot_opt.model.presets` (presets), :mod:`~edubot_opt.cli.main` (command line).
 """
 
-from .errors import (
+from edubot_opt.core.errors import (
     EdubotOptError,
     GaitError,
     GaitNotFoundError,
@@ -16,9 +16,17 @@ from .errors import (
     PersistenceError,
     StateError,
 )
-from .hybrid import HybridSystem, Parameter, Section, StateVar, Symmetry, Terminal, Transition
-from .params import Preset, get_preset, preset_names, register_preset
-from .simulate import Event, SimOptions, SimStatus, SimulationResult, simulate
+from edubot_opt.model.hybrid import (
+    HybridSystem,
+    Parameter,
+    Section,
+    StateVar,
+    Symmetry,
+    Terminal,
+    Transition,
+)
+from edubot_opt.model.presets import Preset, get_preset, preset_names, register_preset
+from edubot_opt.sim.simulate import Event, SimOptions, SimStatus, SimulationResult, simulate
 
 __version__ = "0.1.0"
 

@@ -1,5 +1,5 @@
 """``python -m edubot_opt``: the ``edubot-opt`` command line."""
 
-from .cli import main
+from edubot_opt.cli.main import main
 
 raise SystemExit(main())

@@ -56,7 +56,7 @@ from edubot_opt_problems.edubot import (
 from matplotlib.figure import Figure
 
 from edubot_opt import SimOptions, simulate
-from edubot_opt.plots_branch import save_figure
+from edubot_opt.viz.branch import save_figure
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 OUT = Path(os.environ.get("NOTEBOOK_OUT") or tempfile.mkdtemp(prefix="edubot_nb01_"))

@@ -52,12 +52,12 @@ from matplotlib.figure import Figure
 from scipy.optimize import brentq
 
 from edubot_opt import EdubotOptError, SimOptions, simulate
-from edubot_opt.batch import BatchReturnMap
-from edubot_opt.continuation import continue_gait
-from edubot_opt.gaits import solve_gait
-from edubot_opt.plots_branch import save_figure
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.transcription import TranscriptionOptions
+from edubot_opt.sim.batch import BatchReturnMap
+from edubot_opt.continuation.engine import continue_gait
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.viz.branch import save_figure
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.orbit.transcription import TranscriptionOptions
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 OUT = Path(os.environ.get("NOTEBOOK_OUT") or tempfile.mkdtemp(prefix="edubot_nb02_"))

@@ -50,13 +50,13 @@ import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_gait, edubot_model
 from matplotlib.figure import Figure
 
-from edubot_opt.batch import BatchReturnMap
-from edubot_opt.continuation import ContinuationOptions, continue_gait
-from edubot_opt.plots_branch import save_figure
-from edubot_opt.report import confirm_by_simulation
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.vectorfield import FixedPointMark, plot_vector_field, vector_field
+from edubot_opt.sim.batch import BatchReturnMap
+from edubot_opt.continuation.engine import ContinuationOptions, continue_gait
+from edubot_opt.viz.branch import save_figure
+from edubot_opt.io.report import confirm_by_simulation
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
+from edubot_opt.study.vectorfield import FixedPointMark, plot_vector_field, vector_field
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 OUT = Path(os.environ.get("NOTEBOOK_OUT") or tempfile.mkdtemp(prefix="edubot_nb03_"))

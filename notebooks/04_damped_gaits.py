@@ -50,15 +50,15 @@ import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model
 from matplotlib.figure import Figure
 
-from edubot_opt.figures import plot_perturbations
-from edubot_opt.gaits import solve_gait
-from edubot_opt.paper import PAPER_KICK_AT, PAPER_KICKS, perturbation_experiment
-from edubot_opt.plots_branch import save_figure
-from edubot_opt.report import confirm_by_simulation
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.transcription import TranscriptionOptions
-from edubot_opt.vectorfield import FixedPointMark, plot_vector_field, vector_field
+from edubot_opt.paper.figures import plot_perturbations
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.paper.analysis import PAPER_KICK_AT, PAPER_KICKS, perturbation_experiment
+from edubot_opt.viz.branch import save_figure
+from edubot_opt.io.report import confirm_by_simulation
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
+from edubot_opt.orbit.transcription import TranscriptionOptions
+from edubot_opt.study.vectorfield import FixedPointMark, plot_vector_field, vector_field
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 OUT = Path(os.environ.get("NOTEBOOK_OUT") or tempfile.mkdtemp(prefix="edubot_nb04_"))

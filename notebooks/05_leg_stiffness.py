@@ -50,9 +50,9 @@ import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model
 from matplotlib.figure import Figure
 
-from edubot_opt.continuation import ContinuationOptions, continue_gait, switch_period_doubling
-from edubot_opt.figures import load_table1, plot_leg_forces, plot_table1_comparison
-from edubot_opt.paper import (
+from edubot_opt.continuation.engine import ContinuationOptions, continue_gait, switch_period_doubling
+from edubot_opt.paper.figures import load_table1, plot_leg_forces, plot_table1_comparison
+from edubot_opt.paper.analysis import (
     GaitFinder,
     GaitRecord,
     RollSweep,
@@ -61,14 +61,14 @@ from edubot_opt.paper import (
     readme_start,
     roll_trend,
 )
-from edubot_opt.plots_branch import (
+from edubot_opt.viz.branch import (
     plot_bifurcation,
     plot_max_roll,
     plot_spectral_radius,
     save_figure,
 )
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions, simulate
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, simulate
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 OUT = Path(os.environ.get("NOTEBOOK_OUT") or tempfile.mkdtemp(prefix="edubot_nb05_"))
@@ -353,7 +353,7 @@ for tr in force_trajs:
 # branch points landing first on the soft leg, one per 25 N/m: the dominant
 # gait while it is stable, then the double bounce). The robot's `k2` is not
 # published: the comparison is plotted against `k1 / k2` with an *assumed*
-# robot `k2 = 600` N/m (see `edubot_opt.figures.plot_table1_comparison`).
+# robot `k2 = 600` N/m (see `edubot_opt.paper.figures.plot_table1_comparison`).
 
 # %%
 grid = []

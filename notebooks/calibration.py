@@ -21,7 +21,7 @@
 # (ii): its suppressed (stiff-leg-first) gait exists but is unstable. This
 # notebook looks for physically plausible values for which the claims hold,
 # using only the toolkit: the BVP solver (which finds unstable gaits too),
-# natural continuation in `gamma`, the paper pipeline of `edubot_opt.paper`
+# natural continuation in `gamma`, the paper pipeline of `edubot_opt.paper.analysis`
 # (the same code as `edubot-opt figures` and its claims table), and never a
 # change of the model's equations.
 #
@@ -55,9 +55,9 @@ from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model  # noqa
 from edubot_opt_problems.edubot_presets import EDUBOT_PAPER  # noqa: E402
 
 import edubot_opt  # noqa: E402
-from edubot_opt._io import write_text_atomic  # noqa: E402
-from edubot_opt.gaits import solve_gait  # noqa: E402
-from edubot_opt.paper import (  # noqa: E402
+from edubot_opt.core.files import write_text_atomic  # noqa: E402
+from edubot_opt.orbit.gaits import solve_gait  # noqa: E402
+from edubot_opt.paper.analysis import (  # noqa: E402
     PAPER_K,
     GaitFinder,
     compute_results,
@@ -223,13 +223,13 @@ for B1 in sorted(band):
     print(f"  B1 = {B1:5.2f} (B2 = {2 * B1:5.2f}): both gaits stable for {text}")
 
 # %% [markdown]
-# The same map from a different code path: `edubot_opt.sweep.run_sweep` (the
+# The same map from a different code path: `edubot_opt.study.sweep.run_sweep` (the
 # engine behind `edubot-opt sweep`) seeds every grid point from the decision
 # vector of a converged neighbour instead of continuing in `gamma` row by row.
 # On a small grid around the preset both must give the same gaits.
 
 # %%
-from edubot_opt.sweep import (  # noqa: E402
+from edubot_opt.study.sweep import (  # noqa: E402
     GaitSpec,
     Status,
     SweepOptions,
@@ -261,7 +261,7 @@ print(f"run_sweep vs the gamma continuation at B1 = 8: largest touchdown differe
 #
 # At every third `gamma` of each row's coexistence window (every point of the
 # preset's row in quick mode: just the preset) we run
-# `edubot_opt.paper.compute_results(..., quick=True)`, the pipeline behind
+# `edubot_opt.paper.analysis.compute_results(..., quick=True)`, the pipeline behind
 # `edubot-opt figures --quick`, and its claims table.
 
 # %%

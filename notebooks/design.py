@@ -14,7 +14,7 @@
 # %% [markdown]
 # # Gait design: the orbit and the parameters optimised together
 #
-# `edubot_opt.design.optimize_design` hands IPOPT the gait BVP's decision
+# `edubot_opt.study.design.optimize_design` hands IPOPT the gait BVP's decision
 # vector *and* chosen model parameters. The periodic gait (BVP residual), a
 # prescribed touchdown rate and a smooth stability constraint (the Jury
 # conditions on the characteristic polynomial of `J / rho_max`, with the
@@ -40,12 +40,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from edubot_opt_problems.edubot import EDUBOT, edubot_model  # noqa: E402
 
-from edubot_opt.design import (  # noqa: E402
+from edubot_opt.study.design import (  # noqa: E402
     DesignProblem,
     optimize_design,
     symbolic_return_jacobian,
 )
-from edubot_opt.gaits import solve_gait  # noqa: E402
+from edubot_opt.orbit.gaits import solve_gait  # noqa: E402
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 

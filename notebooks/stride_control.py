@@ -45,13 +45,13 @@ import numpy as np  # noqa: E402
 from edubot_opt_problems.edubot import EDUBOT, default_energy  # noqa: E402
 from edubot_opt_problems.edubot_control import edubot_control_model  # noqa: E402
 
-from edubot_opt.control import (  # noqa: E402
+from edubot_opt.study.control import (  # noqa: E402
     closed_loop_simulation,
     design_controller,
     input_jacobian_fd,
     linearize,
 )
-from edubot_opt.gaits import solve_gait  # noqa: E402
+from edubot_opt.orbit.gaits import solve_gait  # noqa: E402
 
 QUICK = os.environ.get("QUICK", "") not in ("", "0")
 np.set_printoptions(precision=6, suppress=False, linewidth=100)

@@ -79,8 +79,8 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from edubot_opt.hybrid import HybridSystem, Parameter, StateVar, Symmetry
-from edubot_opt.params import Preset, register_preset
+from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
+from edubot_opt.model.presets import Preset, register_preset
 
 __all__ = [
     "bouncing_ball_model",
@@ -276,6 +276,6 @@ BOUNCING_BALL = register_preset(
 
 
 # ----------------------------------------------------------------- persistence
-from edubot_opt.persistence import register_model_factory  # noqa: E402
+from edubot_opt.io.persistence import register_model_factory  # noqa: E402
 
 register_model_factory("bouncing_ball", lambda info: bouncing_ball_model())

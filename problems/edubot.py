@@ -31,9 +31,9 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from edubot_opt.hybrid import HybridSystem, Parameter, StateVar, Symmetry
-from edubot_opt.params import Preset, register_preset
-from edubot_opt.persistence import register_model_factory
+from edubot_opt.io.persistence import register_model_factory
+from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
+from edubot_opt.model.presets import Preset, register_preset
 
 VARIANTS = ("damped", "conservative")
 LIFTOFF_RULES = ("rest_length", "unilateral")
@@ -386,7 +386,7 @@ def check_gait_word(system: HybridSystem, gait: str, sequence) -> tuple[str, ...
         With the first offending event, the events its mode allows, or the
         required first and last events.
     """
-    from edubot_opt.errors import GaitError
+    from edubot_opt.core.errors import GaitError
 
     events = tuple(sequence.split()) if isinstance(sequence, str) else tuple(sequence)
     first, last = GAIT_ENDS[gait]
@@ -422,8 +422,8 @@ def _settled_word(system: HybridSystem, v: dict, q, settle: int):
     ``events`` is the word of the next return, ``None`` if the trajectory does not
     return (``note`` says why).
     """
-    from edubot_opt.returnmap import ReturnMap
-    from edubot_opt.simulate import SimOptions
+    from edubot_opt.sim.returnmap import ReturnMap
+    from edubot_opt.sim.simulate import SimOptions
 
     P = ReturnMap(system, v, options=SimOptions(rtol=1e-10, atol=1e-12, t_max=5.0))
     q = np.asarray(q, float)
@@ -469,7 +469,7 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
         Event word to impose (space-separated or a sequence of names); it must
         start and end as :data:`GAIT_ENDS` says.
     **kw
-        Passed to :func:`edubot_opt.gaits.solve_gait` (``transcription=``,
+        Passed to :func:`edubot_opt.orbit.gaits.solve_gait` (``transcription=``,
         ``options=``).
 
     Returns
@@ -516,8 +516,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
       -1.36589941)``, ``TD2 TD1 LO2 LO1 TD1``, which also lands first on ``k2``
       (ask for it with ``sequence="TD2 TD1 LO2 LO1 TD1"``).
     """
-    from edubot_opt.errors import GaitError, GaitNotFoundError, ModelError, NoReturnError
-    from edubot_opt.gaits import solve_gait
+    from edubot_opt.core.errors import GaitError, GaitNotFoundError, ModelError, NoReturnError
+    from edubot_opt.orbit.gaits import solve_gait
 
     if gait not in GAITS:
         raise GaitError(f"gait = {gait!r} is invalid; valid gaits: {', '.join(GAITS)}")

@@ -20,7 +20,7 @@ conservative model a factor changed in flight does not change the energy
 conserved, so the controlled map keeps the energy level.
 
 The model is built with the public API by
-:func:`edubot_opt.control.with_parameter_factors` (every expression of the
+:func:`edubot_opt.study.control.with_parameter_factors` (every expression of the
 plain model with ``k_i -> u_i k_i`` substituted), so it is the plain model by
 construction.
 """
@@ -31,9 +31,9 @@ import functools
 
 from edubot_opt_problems.edubot import edubot_model
 
-from edubot_opt.control import with_parameter_factors
-from edubot_opt.hybrid import HybridSystem, Parameter
-from edubot_opt.persistence import register_model_factory
+from edubot_opt.io.persistence import register_model_factory
+from edubot_opt.model.hybrid import HybridSystem, Parameter
+from edubot_opt.study.control import with_parameter_factors
 
 __all__ = ["INPUTS", "edubot_control_model"]
 

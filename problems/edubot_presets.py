@@ -28,7 +28,7 @@ Importing this module registers the preset (``get_preset('edubot-paper')``).
 
 from __future__ import annotations
 
-from edubot_opt.params import Preset, register_preset
+from edubot_opt.model.presets import Preset, register_preset
 
 __all__ = ["EDUBOT_PAPER"]
 

@@ -49,10 +49,10 @@ from collections.abc import Mapping
 
 import casadi as ca
 
-from edubot_opt.errors import ModelError
-from edubot_opt.hybrid import HybridSystem, Parameter, StateVar
-from edubot_opt.params import Preset, register_preset
-from edubot_opt.persistence import register_model_factory
+from edubot_opt.core.errors import ModelError
+from edubot_opt.io.persistence import register_model_factory
+from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
+from edubot_opt.model.presets import Preset, register_preset
 
 __all__ = [
     "slip_model", "apex_energy", "apex_speed", "SLIP", "SEYFARTH_ENERGY", "SECTIONS", "FLIGHT",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from edubot_opt.cli import EXIT_USAGE, main
+from edubot_opt.cli.main import EXIT_USAGE, main
 
 
 def run(capsys, *argv):

@@ -22,12 +22,12 @@ from edubot_opt_problems.bouncing_ball import (
     period_one_orbit,
 )
 
-from edubot_opt.errors import ParameterError
-from edubot_opt.gaits import solve_gait
-from edubot_opt.params import get_preset
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.transcription import TranscriptionOptions
+from edubot_opt.core.errors import ParameterError
+from edubot_opt.model.presets import get_preset
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.orbit.transcription import TranscriptionOptions
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
 
 P = BOUNCING_BALL.resolve()
 HI = SimOptions(rtol=1e-13, atol=1e-15, t_max=5.0)

@@ -24,14 +24,14 @@ from edubot_opt_problems.spiral import spiral_model, spiral_multiplier
 from scipy.integrate import quad, solve_ivp
 from scipy.linalg import expm
 
-from edubot_opt.errors import EdubotOptError, ModelError, OptionError
-from edubot_opt.floquet import ift_jacobian
-from edubot_opt.gaits import solve_gait
-from edubot_opt.hybrid import HybridSystem, Parameter, StateVar
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions, simulate
-from edubot_opt.solve import GaitSolver, SolveOptions
-from edubot_opt.transcription import TranscriptionOptions
+from edubot_opt.core.errors import EdubotOptError, ModelError, OptionError
+from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
+from edubot_opt.orbit.floquet import ift_jacobian
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.orbit.solve import GaitSolver, SolveOptions
+from edubot_opt.orbit.transcription import TranscriptionOptions
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, simulate
 
 P = EDUBOT.resolve()
 HI = SimOptions(rtol=1e-12, atol=1e-14)

@@ -25,10 +25,10 @@ import pytest
 from edubot_opt_problems.edubot import edubot_gait, edubot_model
 from edubot_opt_problems.edubot_presets import EDUBOT_PAPER
 
-from edubot_opt.gaits import solve_gait
-from edubot_opt.params import get_preset
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
+from edubot_opt.model.presets import get_preset
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
 
 SCAN = Path(__file__).resolve().parents[1] / "data" / "calibration_scan.csv"
 #: reference simulation: far tighter than the BVP's 1e-12 segment tolerance

@@ -10,7 +10,7 @@ import sys
 import pytest
 from cli_helpers import assert_usage_error, run
 
-from edubot_opt.cli import EXIT_STOPPED, build_parser, model_from_args
+from edubot_opt.cli.main import EXIT_STOPPED, build_parser, model_from_args
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset, A frame
 FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)

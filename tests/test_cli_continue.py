@@ -1,4 +1,4 @@
-"""``edubot-opt continue`` and the branch figures of :mod:`edubot_opt.plots_branch`.
+"""``edubot-opt continue`` and the branch figures of :mod:`edubot_opt.viz.branch`.
 
 Kept fast: one short continuation of the dominant gait (k1 from 1000 to 1003,
 a handful of points), usage errors that fail before any solve, and the
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from cli_helpers import assert_usage_error, run
 
-from edubot_opt import cli
-from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, main
-from edubot_opt.continuation import Branch, BranchPoint, ContinuationOptions, SpecialPoint
+from edubot_opt.cli import main as cli
+from edubot_opt.cli.main import EXIT_OK, EXIT_STOPPED, main
+from edubot_opt.continuation.engine import Branch, BranchPoint, ContinuationOptions, SpecialPoint
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset (see test_cli.py)
 FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)
@@ -84,7 +84,7 @@ def test_out_and_plot_files(short):
     assert doc["saved"]["path"] == str(path)
     assert path.stat().st_size > 0
     try:
-        from edubot_opt.persistence import load_branch
+        from edubot_opt.io.persistence import load_branch
     except ImportError:
         saved = json.loads(path.read_text())
         assert len(saved["points"]) == len(doc["points"])
@@ -178,7 +178,7 @@ def _stub_continue(special_type, status="completed"):
 )
 def test_branch_status_and_exit_codes(capsys, monkeypatch, extra, special, status, expected,
                                       code_expected):
-    import edubot_opt.continuation as continuation
+    import edubot_opt.continuation.engine as continuation
 
     monkeypatch.setattr(cli, "_start_gait", lambda setup, gait, energy: (_FakeSolution(), "ok"))
     monkeypatch.setattr(continuation, "continue_gait", _stub_continue(special, status))
@@ -223,7 +223,7 @@ def _fake_branch(offset=0.0, measures=True):
 
 
 def test_plot_functions_write_png_and_pdf(tmp_path):
-    from edubot_opt.plots_branch import (
+    from edubot_opt.viz.branch import (
         plot_bifurcation,
         plot_max_roll,
         plot_spectral_radius,
@@ -255,7 +255,7 @@ def test_plot_functions_write_png_and_pdf(tmp_path):
 
 
 def test_plots_do_not_touch_pyplot_state():
-    from edubot_opt.plots_branch import plot_bifurcation
+    from edubot_opt.viz.branch import plot_bifurcation
 
     plt = pytest.importorskip("matplotlib.pyplot")
     before = plt.get_fignums()
@@ -268,7 +268,7 @@ def test_plots_do_not_touch_pyplot_state():
 def test_plot_into_given_axes_and_errors():
     from matplotlib.figure import Figure
 
-    from edubot_opt.plots_branch import plot_bifurcation, plot_spectral_radius
+    from edubot_opt.viz.branch import plot_bifurcation, plot_spectral_radius
 
     fig = Figure()
     axes = fig.subplots(2, 1)

@@ -1,6 +1,6 @@
 """``edubot-opt figures``: usage errors exit 2 with one line (the run is in test_paper)."""
 
-from edubot_opt.cli import main
+from edubot_opt.cli.main import main
 
 
 def test_unknown_preset_is_a_usage_error(capsys, tmp_path):

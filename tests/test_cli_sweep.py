@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from cli_helpers import assert_usage_error, run
 
-from edubot_opt.cli import EXIT_OK, EXIT_STOPPED, main
-from edubot_opt.sweep import Status, load_sweep
+from edubot_opt.cli.main import EXIT_OK, EXIT_STOPPED, main
+from edubot_opt.study.sweep import Status, load_sweep
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset (README)
 FIXED_POINT = (-0.32151403, 0.01986953, -0.77409563)

@@ -36,12 +36,12 @@ from edubot_opt_problems.rimless_wheel import (
     rimless_wheel_model,
 )
 
-from edubot_opt.continuation import ContinuationOptions, continue_gait
-from edubot_opt.events import unstable_count
-from edubot_opt.gaits import solve_gait
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.transcription import TranscriptionOptions
+from edubot_opt.continuation.detection import unstable_count
+from edubot_opt.continuation.engine import ContinuationOptions, continue_gait
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.orbit.transcription import TranscriptionOptions
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
 
 PERIODIC = TranscriptionOptions(closing="periodic")
 SYMMETRY = TranscriptionOptions(closing="symmetry")

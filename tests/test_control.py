@@ -1,4 +1,4 @@
-"""Stride-to-stride control of the conservative EduBot gait (edubot_opt.control).
+"""Stride-to-stride control of the conservative EduBot gait (edubot_opt.study.control).
 
 The gait: TD1 TD2 LO1 LO2 TD2 at E0 = default_energy, fixed point
 (hd, th, thd) = (-0.42350134, 0.10516731, -1.36589942), half-stride multipliers
@@ -24,8 +24,11 @@ import pytest
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_model
 from edubot_opt_problems.edubot_control import edubot_control_model
 
-from edubot_opt.cli import add_common_options
-from edubot_opt.control import (
+from edubot_opt.cli.main import add_common_options
+from edubot_opt.core.errors import OptionError, ParameterError
+from edubot_opt.orbit.floquet import ift_jacobian
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.study.control import (
     ClosedLoopStatus,
     add_control_parser,
     closed_loop_simulation,
@@ -34,9 +37,6 @@ from edubot_opt.control import (
     linearize,
     with_parameter_factors,
 )
-from edubot_opt.errors import OptionError, ParameterError
-from edubot_opt.floquet import ift_jacobian
-from edubot_opt.gaits import solve_gait
 
 P = EDUBOT.resolve()
 WORD = "TD1 TD2 LO1 LO2 TD2"
@@ -220,7 +220,7 @@ def _parser():
 
 
 def test_cli_usage_errors():
-    from edubot_opt.control import control_main
+    from edubot_opt.study.control import control_main
 
     args = _parser().parse_args(["control", "--method", "place"])
     with pytest.raises(OptionError, match="--poles"):

@@ -1,9 +1,9 @@
-"""Gait design by IPOPT over the orbit and the parameters (edubot_opt.design).
+"""Gait design by IPOPT over the orbit and the parameters (edubot_opt.study.design).
 
 Every optimum is checked here independently of the optimiser's own
 verification: a *fresh* GaitSolver (not the one the design used) re-solves the
 gait at the optimal parameters from the optimal decision vector, its Floquet
-multipliers come from the saltation products of :mod:`edubot_opt.floquet`, and
+multipliers come from the saltation products of :mod:`edubot_opt.orbit.floquet`, and
 the event-driven simulator (rtol 1e-12) must return to the touchdown state
 within 1e-8 (measured 1.6e-11: the BVP's error estimate).
 """
@@ -14,8 +14,12 @@ import numpy as np
 import pytest
 from edubot_opt_problems.edubot import EDUBOT, edubot_model
 
-from edubot_opt.cli import add_common_options
-from edubot_opt.design import (
+from edubot_opt.cli.main import add_common_options
+from edubot_opt.core.errors import OptionError, ParameterError
+from edubot_opt.orbit.solve import GaitSolver
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
+from edubot_opt.study.design import (
     DesignOptions,
     DesignProblem,
     add_design_parser,
@@ -26,10 +30,6 @@ from edubot_opt.design import (
     schur_cohn_conditions,
     symbolic_return_jacobian,
 )
-from edubot_opt.errors import OptionError, ParameterError
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.solve import GaitSolver
 
 P = EDUBOT.resolve()
 FREE = {"k1": (500.0, 1900.0), "gamma": (1.0, 3.0)}
@@ -38,7 +38,7 @@ HI = SimOptions(rtol=1e-12, atol=1e-14)
 
 @pytest.fixture(scope="module")
 def start():
-    from edubot_opt.gaits import solve_gait
+    from edubot_opt.orbit.gaits import solve_gait
 
     sysm = edubot_model("damped")
     sol = solve_gait(sysm, P, q=[-0.32, 0.02, -0.77])
@@ -190,7 +190,7 @@ def test_fixed_energy_design_divides_out_the_energy_multiplier():
     of the characteristic polynomial, so a bound of 1.2 on the other two can hold."""
     from edubot_opt_problems.edubot import default_energy
 
-    from edubot_opt.gaits import solve_gait
+    from edubot_opt.orbit.gaits import solve_gait
 
     sysm = edubot_model("conservative")
     sol = solve_gait(sysm, P, q=[-0.4235, 0.105, -1.366], sequence="TD1 TD2 LO1 LO2 TD2",

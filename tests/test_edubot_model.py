@@ -13,8 +13,8 @@ from edubot_opt_problems.edubot import (
 from scipy.linalg import expm
 from scipy.optimize import root
 
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions, SimStatus, simulate
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, SimStatus, simulate
 
 HI = SimOptions(rtol=1e-12, atol=1e-14)
 FLIGHT = "A:air/air"

@@ -14,10 +14,10 @@ import pytest
 import scipy.optimize
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_model
 
-from edubot_opt.floquet import ift_jacobian
-from edubot_opt.gaits import solve_gait
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
+from edubot_opt.orbit.floquet import ift_jacobian
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
 
 P = EDUBOT.resolve()
 HI = SimOptions(rtol=1e-12, atol=1e-14)

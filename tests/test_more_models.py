@@ -43,12 +43,12 @@ from edubot_opt_problems.slip import (
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, root
 
-from edubot_opt.errors import ModelError, ParameterError
-from edubot_opt.gaits import solve_gait
-from edubot_opt.persistence import model_from_info
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions, SimStatus, simulate
-from edubot_opt.transcription import TranscriptionOptions
+from edubot_opt.core.errors import ModelError, ParameterError
+from edubot_opt.io.persistence import model_from_info
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.orbit.transcription import TranscriptionOptions
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, SimStatus, simulate
 
 PERIODIC = TranscriptionOptions(closing="periodic")
 HI = SimOptions(rtol=1e-12, atol=1e-14, t_max=20.0)

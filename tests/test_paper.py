@@ -9,18 +9,7 @@ import numpy as np
 import pytest
 from edubot_opt_problems.edubot import edubot_model
 
-from edubot_opt.figures import (
-    load_table1,
-    make_figures,
-    plot_leg_forces,
-    plot_perturbations,
-    plot_roll_height,
-    plot_roll_vs_k1,
-    plot_table1_comparison,
-    plot_touchdown_state,
-    summary_markdown,
-)
-from edubot_opt.paper import (
+from edubot_opt.paper.analysis import (
     DOMINANT_SEED,
     GaitFinder,
     GaitRecord,
@@ -39,8 +28,19 @@ from edubot_opt.paper import (
     roll_trend,
     settled_period,
 )
-from edubot_opt.plots_branch import save_figure
-from edubot_opt.simulate import SimOptions, simulate
+from edubot_opt.paper.figures import (
+    load_table1,
+    make_figures,
+    plot_leg_forces,
+    plot_perturbations,
+    plot_roll_height,
+    plot_roll_vs_k1,
+    plot_table1_comparison,
+    plot_touchdown_state,
+    summary_markdown,
+)
+from edubot_opt.sim.simulate import SimOptions, simulate
+from edubot_opt.viz.branch import save_figure
 
 A = np.array([-0.32, 0.02, -0.77])
 B = np.array([-0.30, -0.03, 0.60])
@@ -303,7 +303,7 @@ def test_gait_trajectory_force_attribution(dominant, params):
 
 
 def test_record_roll_matches_orbit_measures(dominant, params):
-    from edubot_opt.continuation import orbit_measures
+    from edubot_opt.continuation.engine import orbit_measures
 
     rec = GaitRecord.from_solution("dominant", dominant, params)
     assert rec.stable and rec.spectral_radius == pytest.approx(0.7964, abs=1e-3)

@@ -17,10 +17,9 @@ import numpy as np
 import pytest
 from edubot_opt_problems.edubot import EDUBOT, edubot_model
 
-from edubot_opt.continuation import ContinuationOptions, continue_gait
-from edubot_opt.errors import EdubotOptError, PersistenceError
-from edubot_opt.gaits import solve_gait
-from edubot_opt.persistence import (
+from edubot_opt.continuation.engine import ContinuationOptions, continue_gait
+from edubot_opt.core.errors import EdubotOptError, PersistenceError
+from edubot_opt.io.persistence import (
     SCHEMA,
     SCHEMA_VERSION,
     _digest,
@@ -29,7 +28,8 @@ from edubot_opt.persistence import (
     resume_branch,
     save_branch,
 )
-from edubot_opt.transcription import TranscriptionOptions
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.orbit.transcription import TranscriptionOptions
 
 OPT = ContinuationOptions(measures=False)
 Q_DAMPED = [-0.32, 0.02, -0.77]

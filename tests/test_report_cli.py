@@ -17,9 +17,9 @@ from edubot_opt_problems.edubot import (
     edubot_model,
 )
 
-from edubot_opt.cli import EXIT_OK, EXIT_STOPPED
-from edubot_opt.errors import GaitError
-from edubot_opt.report import confirm_by_simulation, stability_report
+from edubot_opt.cli.main import EXIT_OK, EXIT_STOPPED
+from edubot_opt.core.errors import GaitError
+from edubot_opt.io.report import confirm_by_simulation, stability_report
 
 #: damped edubot preset, dominant gait (A frame, just before touchdown)
 Q_DAMPED = (-0.32151403, 0.01986953, -0.77409563)
@@ -143,7 +143,7 @@ def test_confirmation_handles_a_complex_leading_pair():
     # an elliptic gait of the conservative model at E0 (leg 1 lands twice): multipliers
     # -0.496 +- 0.868i on the unit circle; the distance to the fixed point oscillates
     # with period ~3 (argument ~120 degrees) instead of shrinking or growing
-    from edubot_opt.gaits import solve_gait
+    from edubot_opt.orbit.gaits import solve_gait
 
     system, p = _conservative_params()
     sol = solve_gait(system, p, (-0.51511068, 0.05144546, 0.97975047),

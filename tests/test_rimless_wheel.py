@@ -14,10 +14,10 @@ from edubot_opt_problems.rimless_wheel import (
 )
 from scipy.optimize import brentq
 
-from edubot_opt.errors import ParameterError
-from edubot_opt.params import get_preset
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions, SimStatus, simulate
+from edubot_opt.core.errors import ParameterError
+from edubot_opt.model.presets import get_preset
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, SimStatus, simulate
 
 OPTS = SimOptions(rtol=1e-12, atol=1e-14, t_max=20.0)
 CASES = [

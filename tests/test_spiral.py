@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from edubot_opt_problems.spiral import MODE, spiral_model, spiral_multiplier
 
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions, simulate
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, simulate
 
 OPTS = SimOptions(rtol=1e-12, atol=1e-14, t_max=60.0)
 # multipliers between ~0.15 and ~2.3, so every state stays far above atol

@@ -1,4 +1,4 @@
-"""Parameter sweeps (:mod:`edubot_opt.sweep`) against closed forms and across backends.
+"""Parameter sweeps (:mod:`edubot_opt.study.sweep`) against closed forms and across backends.
 
 * rimless wheel over (alpha, gamma): at every grid point the status agrees with
   the closed-form existence condition (the wheel passes the vertical), and the
@@ -23,9 +23,9 @@ from edubot_opt_problems.rimless_wheel import (
     rimless_wheel_model,
 )
 
-from edubot_opt.errors import OptionError, ParameterError, PersistenceError
-from edubot_opt.simulate import SimOptions
-from edubot_opt.sweep import (
+from edubot_opt.core.errors import OptionError, ParameterError, PersistenceError
+from edubot_opt.sim.simulate import SimOptions
+from edubot_opt.study.sweep import (
     GaitSpec,
     GridAxis,
     Status,
@@ -128,7 +128,7 @@ def test_file_is_netcdf3_and_loads_back(rw_full):
     assert path.read_bytes()[:3] == b"CDF"  # netCDF classic, written by the scipy engine
     ds = load_sweep(path)
     assert_same(ds, res.dataset, skip=())
-    assert ds.attrs["schema"] == "edubot_opt.sweep" and ds.attrs["complete"] == 1
+    assert ds.attrs["schema"] == "edubot_opt.study.sweep" and ds.attrs["complete"] == 1
     assert list(ds.status.dims) == ["alpha", "gamma"]
     assert ds.status.attrs["flag_meanings"].split() == [s.label for s in Status]
     # a user opens it with plain xarray, default decoding included
@@ -208,7 +208,7 @@ def test_resume_refuses_another_sweep(rw_full, tmp_path):
 
 # ==================================================================== failure
 def test_a_failing_point_is_recorded_and_the_sweep_goes_on(monkeypatch, rw_full):
-    from edubot_opt.solve import GaitSolver
+    from edubot_opt.orbit.solve import GaitSolver
 
     full, _ = rw_full
     real = GaitSolver.solve
@@ -369,15 +369,15 @@ def test_unreachable_scheduler_is_a_clear_error():
 def test_maps_of_a_sweep(rw_full, tmp_path):
     from edubot_opt_problems.rimless_wheel import RIMLESS_WHEEL
 
-    from edubot_opt.continuation import continue_gait
-    from edubot_opt.gaits import solve_gait
-    from edubot_opt.plots_sweep import (
+    from edubot_opt.continuation.engine import continue_gait
+    from edubot_opt.orbit.gaits import solve_gait
+    from edubot_opt.orbit.transcription import TranscriptionOptions
+    from edubot_opt.viz.sweep import (
         plot_measure_map,
         plot_sequence_map,
         plot_stability_map,
         save_sweep_figures,
     )
-    from edubot_opt.transcription import TranscriptionOptions
 
     ds = rw_full[0].dataset
     p = dict(RIMLESS_WHEEL.resolve(), alpha=0.3, gamma=0.15)

@@ -28,12 +28,12 @@ from edubot_opt_problems.rimless_wheel import (
 )
 from edubot_opt_problems.spiral import spiral_model, spiral_multiplier
 
-from edubot_opt.batch import BatchReturnMap, BatchStatus
-from edubot_opt.errors import ModelError, OptionError
-from edubot_opt.gaits import solve_gait
-from edubot_opt.returnmap import ReturnMap
-from edubot_opt.simulate import SimOptions
-from edubot_opt.vectorfield import FixedPointMark, plot_vector_field, vector_field
+from edubot_opt.core.errors import ModelError, OptionError
+from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.sim.batch import BatchReturnMap, BatchStatus
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions
+from edubot_opt.study.vectorfield import FixedPointMark, plot_vector_field, vector_field
 
 P = EDUBOT.resolve()
 HI = SimOptions(rtol=1e-12, atol=1e-14, t_max=1.0)

@@ -1,0 +1,722 @@
+"""Save, load and resume continuation branches as self-describing JSON files.
+
+A branch file is plain JSON (no pickle, nothing executable)::
+
+    {
+      "schema": "edubot_opt.branch",
+      "schema_version": 1,
+      "written_by": {"package": "edubot_opt", "version": "..."},
+      "sha256": "<hex digest of the canonical JSON of payload>",
+      "payload": {
+        "model": {"name", "family", "info", "state_names", "parameter_names", "chart_names"},
+        "param", "parameters", "target", "energy", "energy_output", "status", "message",
+        "options", "transcription", "transcription_options", "solve_options",
+        "points": [...], "special_points": [...]
+      }
+    }
+
+``model.info`` is the model's construction record (:attr:`HybridSystem.info`,
+e.g. ``{'family': 'edubot', 'variant': 'damped', ...}``); a factory registered
+with :func:`register_model_factory` for its ``family`` rebuilds the model from
+it. Every point stores its parameter value, event sequence, touchdown state
+``z0``, chart coordinates ``q0``, durations, period, Floquet multipliers
+(``re``/``im``), stability, spectral radius, error estimate, residual, orbit
+measures, shooting nodes, decision vector ``w`` and tangent. Floats are
+written with :func:`repr` precision, so they load back bit for bit; the
+non-finite ones (a NaN error estimate of an unverified special point) are
+written as ``{"$float": "NaN"}`` to keep the file strict JSON.
+
+The canonical JSON of the payload (sorted keys, no whitespace, ASCII) is
+hashed with SHA-256: a file changed by hand or damaged on disk is rejected on
+load. The checksum detects accidents and edits, it is not a signature.
+
+:func:`save_branch` writes to a temporary file in the target's directory,
+flushes and fsyncs it and renames it over the target (:func:`os.replace`), so
+an interrupted save leaves the previous file intact. :func:`resume_branch`
+rebuilds the model and the BVP of the last point, re-solves it from its stored
+decision vector and continues the branch from there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from edubot_opt.continuation.engine import (
+    Branch,
+    BranchPoint,
+    ContinuationOptions,
+    SpecialPoint,
+    continue_gait,
+)
+from edubot_opt.core.errors import EdubotOptError, PersistenceError
+from edubot_opt.core.files import write_atomic
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.orbit.solve import GaitSolver, SolveOptions
+from edubot_opt.orbit.transcription import TranscriptionOptions
+
+__all__ = [
+    "SCHEMA", "SCHEMA_VERSION", "register_model_factory", "model_from_info", "branch_document",
+    "branch_from_document", "save_branch", "load_branch", "resume_branch",
+]
+
+SCHEMA = "edubot_opt.branch"
+SCHEMA_VERSION = 1
+#: largest accepted difference between a re-solved resume point and the stored one
+RESUME_TOL = 1e-9
+
+_FACTORIES: dict[str, Callable[[Mapping[str, object]], HybridSystem]] = {}
+_FAMILY_RE = re.compile(r"^[a-z_][a-z0-9_]*$")
+_CONTEXT_ATTR = "_persistence_context"
+
+
+# ------------------------------------------------------------ model registry
+def register_model_factory(
+    family: str, factory: Callable[[Mapping[str, object]], HybridSystem]
+) -> None:
+    """Register how to rebuild models of ``family`` from their ``system.info``.
+
+    Parameters
+    ----------
+    family
+        The value of ``system.info['family']`` the factory serves.
+    factory
+        ``factory(info) -> HybridSystem``; ``info`` is the stored ``system.info``.
+        Re-registering a family replaces its factory.
+    """
+    if not isinstance(family, str) or not family:
+        raise PersistenceError(f"model family must be a non-empty string, got {family!r}")
+    if not callable(factory):
+        raise PersistenceError(f"factory for model family {family!r} is not callable")
+    _FACTORIES[family] = factory
+
+
+def model_from_info(info: Mapping[str, object], name: str | None = None) -> HybridSystem:
+    """Rebuild a model from its construction record ``info`` (``system.info``).
+
+    A family without a registered factory is looked up by importing
+    ``edubot_opt_problems.<family>`` (whose import registers it), if such a
+    module exists.
+
+    Parameters
+    ----------
+    info
+        The stored ``system.info``; must contain ``'family'``.
+    name
+        Expected model name; a factory building another model is an error.
+
+    Returns
+    -------
+    HybridSystem
+
+    Raises
+    ------
+    PersistenceError
+        When no factory is known for the family, the factory fails, or it
+        builds a model of another name.
+    """
+    family = info.get("family") if isinstance(info, Mapping) else None
+    if not isinstance(family, str) or not family:
+        raise PersistenceError(
+            f"the model description {dict(info) if isinstance(info, Mapping) else info!r} "
+            "names no 'family', so the model cannot be rebuilt (set system.info['family'] "
+            "when building the model and register a factory with register_model_factory)")
+    if family not in _FACTORIES and _FAMILY_RE.match(family):
+        with contextlib.suppress(ImportError):
+            importlib.import_module(f"edubot_opt_problems.{family}")
+    factory = _FACTORIES.get(family)
+    if factory is None:
+        known = ", ".join(sorted(_FACTORIES)) or "none"
+        raise PersistenceError(f"no model factory registered for family {family!r} (registered: "
+                               f"{known}); call register_model_factory({family!r}, factory)")
+    try:
+        system = factory(dict(info))
+    except (EdubotOptError, TypeError, KeyError) as exc:
+        raise PersistenceError(f"the {family!r} factory cannot rebuild the model from "
+                               f"{dict(info)}: {exc}") from exc
+    if name is not None and system.name != name:
+        raise PersistenceError(f"the {family!r} factory built model {system.name!r} from "
+                               f"{dict(info)}, but the branch belongs to {name!r}")
+    return system
+
+
+# ---------------------------------------------------------------- encoding
+def _encode(obj, where: str):
+    """JSON-ready copy of ``obj``: arrays to lists, non-finite floats tagged."""
+    if obj is None or isinstance(obj, (str, bool)):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        if math.isfinite(v):
+            return v
+        return {"$float": "NaN" if math.isnan(v) else ("Infinity" if v > 0 else "-Infinity")}
+    if isinstance(obj, np.ndarray):
+        return _encode(obj.tolist(), where)
+    if isinstance(obj, Mapping):
+        out = {}
+        for k, v in obj.items():
+            if not isinstance(k, str):
+                raise PersistenceError(f"cannot store {where}: key {k!r} is not a string")
+            out[k] = _encode(v, f"{where}.{k}")
+        return out
+    if isinstance(obj, (list, tuple)):
+        return [_encode(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+    raise PersistenceError(f"cannot store {where}: value of type {type(obj).__name__}")
+
+
+_NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
+
+
+def _decode(obj):
+    """Inverse of :func:`_encode` for the tagged non-finite floats."""
+    if isinstance(obj, dict):
+        if len(obj) == 1 and "$float" in obj and obj["$float"] in _NONFINITE:
+            return _NONFINITE[obj["$float"]]
+        return {k: _decode(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_decode(v) for v in obj]
+    return obj
+
+
+def _canonical(payload) -> bytes:
+    return json.dumps(payload, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                      allow_nan=False).encode("ascii")
+
+
+def _digest(payload) -> str:
+    return hashlib.sha256(_canonical(payload)).hexdigest()
+
+
+def _point_doc(p: BranchPoint) -> dict:
+    mult = np.asarray(p.multipliers, complex)
+    return {
+        "param": float(p.param),
+        "sequence": [str(e) for e in p.sequence],
+        "touchdown": np.asarray(p.z0, float),
+        "section": np.asarray(p.q0, float),
+        "durations": np.asarray(p.durations, float),
+        "period": float(p.period),
+        "multipliers": [{"re": float(z.real), "im": float(z.imag)} for z in mult],
+        "stable": bool(p.stable),
+        "spectral_radius": float(p.spectral_radius),
+        "error_estimate": float(p.error_estimate),
+        "residual": float(p.residual),
+        "measures": {str(k): float(v) for k, v in p.measures.items()},
+        "nodes": [int(k) for k in p.nodes],
+        "w": None if p.w is None else np.asarray(p.w, float),
+        "tangent": None if p.tangent is None else np.asarray(p.tangent, float),
+    }
+
+
+def _context(branch: Branch, system: HybridSystem | None) -> dict:
+    """Model description and solver settings of ``branch`` (from its solutions if any)."""
+    sol = next((p.solution for p in reversed(branch.points) if p.solution is not None), None)
+    stored = getattr(branch, _CONTEXT_ATTR, None) or {}
+    if system is None and sol is not None:
+        system = sol.system
+    if system is not None:
+        if system.name != branch.model:
+            raise PersistenceError(f"branch belongs to model {branch.model!r}, "
+                                   f"not to {system.name!r}")
+        sec = system.section
+        model = {
+            "name": system.name,
+            "family": system.info.get("family"),
+            "info": _encode(dict(system.info), "system.info"),
+            "state_names": list(system.state_names),
+            "parameter_names": list(system.parameter_names),
+            "chart_names": list(sec.chart_names) if sec is not None else [],
+        }
+    elif "model" in stored:
+        model = stored["model"]
+    else:
+        raise PersistenceError(f"cannot describe the model {branch.model!r} of the branch: no "
+                               "point carries a solution and the branch was not loaded from a "
+                               "file (save_branch takes system=)")
+    ctx = {"model": model,
+           "energy_output": stored.get("energy_output"),
+           "transcription_options": stored.get("transcription_options"),
+           "solve_options": stored.get("solve_options")}
+    if sol is not None:
+        ctx["energy_output"] = sol.bvp.energy
+        ctx["transcription_options"] = asdict(sol.bvp.options)
+        if sol.solver is not None:
+            ctx["solve_options"] = asdict(sol.solver.options)
+    return ctx
+
+
+def branch_document(branch: Branch, system: HybridSystem | None = None) -> dict:
+    """The JSON document (schema, version, checksum, payload) of ``branch``.
+
+    Parameters
+    ----------
+    branch
+        A branch from :func:`~edubot_opt.continuation.engine.continue_gait` or :func:`load_branch`.
+    system
+        The model, when no point of the branch carries a solution.
+
+    Returns
+    -------
+    dict
+        Strict-JSON-ready (no NaN literals).
+    """
+    from edubot_opt import __version__
+
+    ctx = _context(branch, system)
+    index = {id(p): i for i, p in enumerate(branch.points)}
+    specials = []
+    for s in branch.special_points:
+        i = index.get(id(s.point)) if s.point is not None else None
+        specials.append({
+            "type": str(s.type),
+            "param": float(s.param),
+            # a special point that *is* a branch point is stored by reference
+            "point_index": i,
+            "point": None if s.point is None or i is not None else _point_doc(s.point),
+            "info": dict(s.info),
+        })
+    payload = {
+        "model": ctx["model"],
+        "param": branch.param,
+        "parameters": {str(k): float(v) for k, v in branch.params.items()},
+        "target": None if branch.target is None else float(branch.target),
+        "energy": None if branch.energy is None else float(branch.energy),
+        "energy_output": ctx["energy_output"],
+        "status": branch.status,
+        "message": branch.message,
+        "options": asdict(branch.options),
+        "transcription": dict(branch.transcription),
+        "transcription_options": ctx["transcription_options"],
+        "solve_options": ctx["solve_options"],
+        "points": [_point_doc(p) for p in branch.points],
+        "special_points": specials,
+    }
+    payload = _encode(payload, "branch")
+    return {
+        "schema": SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "written_by": {"package": "edubot_opt", "version": __version__},
+        "sha256": _digest(payload),
+        "payload": payload,
+    }
+
+
+# ---------------------------------------------------------------- decoding
+class _Reader:
+    """Typed access to a decoded payload; errors name the file and the key."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def error(self, where: str, what: str) -> PersistenceError:
+        return PersistenceError(f"{self.source}: {where}: {what}")
+
+    def get(self, d, key: str, where: str):
+        if not isinstance(d, dict):
+            raise self.error(where, f"expected an object, got {type(d).__name__}")
+        if key not in d:
+            raise self.error(where, f"missing key {key!r}")
+        return d[key]
+
+    def num(self, d, key: str, where: str, optional: bool = False) -> float | None:
+        v = self.get(d, key, where)
+        if v is None and optional:
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.error(f"{where}.{key}", f"expected a number, got {v!r}")
+        return float(v)
+
+    def text(self, d, key: str, where: str, optional: bool = False) -> str | None:
+        v = self.get(d, key, where)
+        if v is None and optional:
+            return None
+        if not isinstance(v, str):
+            raise self.error(f"{where}.{key}", f"expected a string, got {v!r}")
+        return v
+
+    def obj(self, d, key: str, where: str, optional: bool = False) -> dict | None:
+        v = self.get(d, key, where)
+        if v is None and optional:
+            return None
+        if not isinstance(v, dict):
+            raise self.error(f"{where}.{key}", f"expected an object, got {type(v).__name__}")
+        return v
+
+    def array(self, d, key: str, where: str, optional: bool = False) -> np.ndarray | None:
+        v = self.get(d, key, where)
+        if v is None and optional:
+            return None
+        if not isinstance(v, list) or any(
+                isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+            raise self.error(f"{where}.{key}", "expected a list of numbers")
+        return np.array(v, dtype=float)
+
+    def strings(self, d, key: str, where: str) -> list[str]:
+        v = self.get(d, key, where)
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise self.error(f"{where}.{key}", "expected a list of strings")
+        return v
+
+    def options(self, d, key: str, where: str, cls, optional: bool = False):
+        v = self.obj(d, key, where, optional)
+        if v is None:
+            return None
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(v) - known)
+        if unknown:
+            raise self.error(f"{where}.{key}", f"unknown {cls.__name__} fields {unknown}")
+        try:
+            return cls(**v)
+        except (EdubotOptError, TypeError) as exc:
+            raise self.error(f"{where}.{key}", str(exc)) from exc
+
+    def point(self, d, where: str, nx: int | None) -> BranchPoint:
+        if not isinstance(d, dict):
+            raise self.error(where, "expected an object")
+        mult = self.get(d, "multipliers", where)
+        if not isinstance(mult, list):
+            raise self.error(f"{where}.multipliers", "expected a list")
+        ms = [complex(self.num(m, "re", f"{where}.multipliers[{i}]"),
+                      self.num(m, "im", f"{where}.multipliers[{i}]")) for i, m in enumerate(mult)]
+        z0 = self.array(d, "touchdown", where)
+        if nx is not None and z0.shape != (nx,):
+            raise self.error(f"{where}.touchdown", f"expected {nx} states, got {z0.size}")
+        nodes = self.get(d, "nodes", where)
+        if not isinstance(nodes, list) or not all(
+                isinstance(k, int) and not isinstance(k, bool) for k in nodes):
+            raise self.error(f"{where}.nodes", "expected a list of integers")
+        stable = self.get(d, "stable", where)
+        if not isinstance(stable, bool):
+            raise self.error(f"{where}.stable", f"expected true or false, got {stable!r}")
+        measures = self.obj(d, "measures", where)
+        for k in measures:
+            self.num(measures, k, f"{where}.measures")
+        return BranchPoint(
+            param=self.num(d, "param", where),
+            sequence=tuple(self.strings(d, "sequence", where)),
+            z0=z0,
+            q0=self.array(d, "section", where),
+            durations=self.array(d, "durations", where),
+            period=self.num(d, "period", where),
+            multipliers=np.array(ms, dtype=complex),
+            stable=stable,
+            spectral_radius=self.num(d, "spectral_radius", where),
+            error_estimate=self.num(d, "error_estimate", where),
+            residual=self.num(d, "residual", where),
+            measures={k: float(v) for k, v in measures.items()},
+            w=self.array(d, "w", where, optional=True),
+            tangent=self.array(d, "tangent", where, optional=True),
+            nodes=tuple(nodes),
+        )
+
+
+def _check_document(doc, source: str) -> dict:
+    """Schema, version and checksum of a parsed document; returns the raw payload."""
+    if not isinstance(doc, dict):
+        raise PersistenceError(f"{source}: not an edubot_opt branch file (the JSON top level is "
+                               f"a {type(doc).__name__}, not an object)")
+    schema = doc.get("schema")
+    if schema != SCHEMA:
+        raise PersistenceError(f"{source}: not an edubot_opt branch file (schema {schema!r}, "
+                               f"expected {SCHEMA!r})")
+    version = doc.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise PersistenceError(f"{source}: schema_version {version!r} is not an integer")
+    if version != SCHEMA_VERSION:
+        newer = " (written by a newer edubot_opt?)" if version > SCHEMA_VERSION else ""
+        raise PersistenceError(f"{source}: schema_version {version} is not supported{newer}; "
+                               f"this edubot_opt reads schema_version {SCHEMA_VERSION}")
+    for key in ("sha256", "payload"):
+        if key not in doc:
+            raise PersistenceError(f"{source}: missing key {key!r}")
+    payload = doc["payload"]
+    if not isinstance(payload, dict):
+        raise PersistenceError(f"{source}: payload: expected an object")
+    try:
+        digest = _digest(payload)
+    except ValueError as exc:  # a NaN/Infinity literal cannot be canonicalised
+        raise PersistenceError(f"{source}: payload is not strict JSON: {exc}") from exc
+    if doc["sha256"] != digest:
+        raise PersistenceError(f"{source}: checksum mismatch: the payload was modified or "
+                               f"damaged (stored sha256 {doc['sha256']!r}, computed {digest!r})")
+    return payload
+
+
+def branch_from_document(doc, source: str = "<document>") -> Branch:
+    """Rebuild a :class:`~edubot_opt.continuation.engine.Branch` from a parsed branch document.
+
+    Parameters
+    ----------
+    doc
+        The parsed JSON (see :func:`branch_document`).
+    source
+        Name used in error messages (the file name).
+
+    Returns
+    -------
+    Branch
+        Points and special points rebuilt, with ``solution=None``.
+
+    Raises
+    ------
+    PersistenceError
+        Wrong schema or version, checksum mismatch, missing or malformed keys.
+    """
+    raw = _check_document(doc, source)
+    payload = _decode(raw)
+    r = _Reader(source)
+    w = "payload"
+    model = r.obj(payload, "model", w)
+    r.text(model, "name", f"{w}.model")
+    r.obj(model, "info", f"{w}.model")
+    state_names = r.strings(model, "state_names", f"{w}.model")
+    r.strings(model, "parameter_names", f"{w}.model")
+    nx = len(state_names)
+    params = r.obj(payload, "parameters", w)
+    for k in params:
+        r.num(params, k, f"{w}.parameters")
+    pts = r.get(payload, "points", w)
+    if not isinstance(pts, list):
+        raise r.error(f"{w}.points", "expected a list")
+    points = [r.point(p, f"{w}.points[{i}]", nx) for i, p in enumerate(pts)]
+    sps = r.get(payload, "special_points", w)
+    if not isinstance(sps, list):
+        raise r.error(f"{w}.special_points", "expected a list")
+    specials = []
+    for i, s in enumerate(sps):
+        where = f"{w}.special_points[{i}]"
+        idx = r.get(s, "point_index", where)
+        if idx is not None:
+            if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(points):
+                raise r.error(f"{where}.point_index", f"{idx!r} is not a point index")
+            pt = points[idx]
+        else:
+            pd = r.get(s, "point", where)
+            pt = None if pd is None else r.point(pd, f"{where}.point", nx)
+        specials.append(SpecialPoint(r.text(s, "type", where), r.num(s, "param", where), pt,
+                                     r.obj(s, "info", where)))
+    branch = Branch(
+        model=r.text(model, "name", f"{w}.model"),
+        param=r.text(payload, "param", w),
+        params={k: float(v) for k, v in params.items()},
+        options=r.options(payload, "options", w, ContinuationOptions),
+        points=points,
+        special_points=specials,
+        status=r.text(payload, "status", w),
+        message=r.text(payload, "message", w),
+        target=r.num(payload, "target", w, optional=True),
+        energy=r.num(payload, "energy", w, optional=True),
+        transcription=r.obj(payload, "transcription", w),
+    )
+    context = {
+        "model": raw["model"],  # encoded form, written back unchanged
+        "energy_output": r.text(payload, "energy_output", w, optional=True),
+        "transcription_options": r.obj(payload, "transcription_options", w, optional=True),
+        "solve_options": r.obj(payload, "solve_options", w, optional=True),
+    }
+    # validate the stored solver settings now rather than at resume time
+    r.options(payload, "transcription_options", w, TranscriptionOptions, optional=True)
+    r.options(payload, "solve_options", w, SolveOptions, optional=True)
+    setattr(branch, _CONTEXT_ATTR, context)
+    return branch
+
+
+# ------------------------------------------------------------- save / load
+def save_branch(branch: Branch, path: str | os.PathLike, system: HybridSystem | None = None
+                ) -> Path:
+    """Write ``branch`` to ``path`` atomically.
+
+    The document goes to a temporary file in the same directory, is flushed
+    and fsynced, and replaces ``path`` with :func:`os.replace`; an interrupted
+    save leaves the previous file (if any) untouched and removes the temporary.
+
+    Parameters
+    ----------
+    branch
+        The branch to save.
+    path
+        Target file (conventionally ``*.json``).
+    system
+        The model, needed only when no point of the branch carries a solution
+        and the branch was not loaded from a file.
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+    """
+    path = Path(path)
+    doc = branch_document(branch, system)
+
+    def dump(fh):
+        json.dump(doc, fh, indent=1, ensure_ascii=True, allow_nan=False)
+        fh.write("\n")
+
+    write_atomic(path, dump, encoding="ascii")
+    with contextlib.suppress(OSError, AttributeError):  # make the rename durable (POSIX)
+        dfd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    return path
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def load_branch(path: str | os.PathLike) -> Branch:
+    """Read a branch saved by :func:`save_branch`.
+
+    Parameters
+    ----------
+    path
+        The branch file.
+
+    Returns
+    -------
+    Branch
+        Points and special points rebuilt (``solution=None``); the model
+        description and solver settings are kept for :func:`save_branch` and
+        :func:`resume_branch`.
+
+    Raises
+    ------
+    PersistenceError
+        The file cannot be read, is not (complete) JSON, has another schema or
+        an unsupported version, fails its checksum, or lacks keys. The message
+        names the file and what is wrong.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PersistenceError(f"{source}: cannot read the branch file: {exc}") from exc
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant)
+    except ValueError as exc:
+        raise PersistenceError(f"{source}: not a valid JSON file (truncated or damaged?): "
+                               f"{exc}") from exc
+    return branch_from_document(doc, source)
+
+
+# ------------------------------------------------------------------ resume
+def _resume_solution(branch: Branch, ctx: dict, source: str):
+    last = branch.points[-1]
+    if last.w is None:
+        raise PersistenceError(f"{source}: the last point stores no decision vector w, so the "
+                               "branch cannot be resumed")
+    model = _decode(ctx["model"])
+    system = model_from_info(model.get("info", {}), name=branch.model)
+    if list(system.parameter_names) != list(model.get("parameter_names", [])):
+        raise PersistenceError(f"{source}: the rebuilt model {system.name!r} has parameters "
+                               f"{system.parameter_names}, the file {model.get('parameter_names')}")
+    if ctx["transcription_options"] is not None:
+        tr = TranscriptionOptions(**ctx["transcription_options"])
+    else:
+        tr = TranscriptionOptions(**{k: branch.transcription[k] for k in
+                                     ("steps_per_node", "closing") if k in branch.transcription})
+    sopt = SolveOptions(**ctx["solve_options"]) if ctx["solve_options"] is not None else None
+    solver = GaitSolver(system, last.sequence, tr, ctx["energy_output"], sopt,
+                        nodes=last.nodes or None)
+    params = dict(branch.params)
+    energy = branch.energy
+    if branch.param == "energy":
+        energy = last.param
+    else:
+        params[branch.param] = last.param
+    sol = solver.solve(system.param_vector(params), last.w, energy=energy)
+    if not sol.success:
+        raise PersistenceError(f"{source}: the last point ({branch.param} = {last.param!r}) "
+                               f"does not re-solve: {sol.message}")
+    dz = float(np.max(np.abs(sol.z0 - last.z0)))
+    if not dz < RESUME_TOL:
+        raise PersistenceError(f"{source}: the re-solved last point differs from the stored one "
+                               f"(max |dz0| = {dz:.3g} >= {RESUME_TOL:g}); the model or solver "
+                               "settings are not those the branch was computed with")
+    return sol
+
+
+def resume_branch(
+    path_or_branch: str | os.PathLike | Branch,
+    to: float | None = None,
+    options: ContinuationOptions | None = None,
+    progress: Callable[[float], None] | None = None,
+    on_point: Callable[[Branch], None] | None = None,
+) -> Branch:
+    """Continue a saved (or loaded) branch from its last point.
+
+    The model is rebuilt from the stored description, the BVP of the last
+    point from its sequence and shooting nodes, and the last point is
+    re-solved from its stored decision vector; it must reproduce the stored
+    touchdown state to ``RESUME_TOL``. The branch then continues with
+    :func:`~edubot_opt.continuation.engine.continue_gait`, appending its points.
+
+    Parameters
+    ----------
+    path_or_branch
+        A branch file, or a branch (loaded or fresh).
+    to
+        Target parameter value; by default the branch's stored target.
+    options
+        :class:`~edubot_opt.continuation.engine.ContinuationOptions`; by default the
+        stored ones. With ``scale = 0`` the arclength is scaled by the branch's
+        first parameter value, as in the original run; the bound on sequence
+        changes counts those the branch already went through.
+    progress, on_point
+        As in :func:`~edubot_opt.continuation.engine.continue_gait` (``on_point`` can
+        save the branch after every point: ``lambda b: save_branch(b, path)``).
+
+    Returns
+    -------
+    Branch
+        The same branch object, with the new points, special points and status.
+
+    Raises
+    ------
+    PersistenceError
+        The file is invalid, the model cannot be rebuilt, or the last point
+        does not re-solve to the stored one.
+    """
+    if isinstance(path_or_branch, Branch):
+        branch, source = path_or_branch, f"branch of {path_or_branch.model}"
+    else:
+        branch, source = load_branch(path_or_branch), str(path_or_branch)
+    if not branch.points:
+        raise PersistenceError(f"{source}: the branch has no points to resume from")
+    last = branch.points[-1]
+    sol = last.solution
+    if sol is None:
+        sol = _resume_solution(branch, _context(branch, None), source)
+        last.solution = sol  # the event monitors compare the next point with this one
+    opt = options or branch.options
+    run = opt
+    if opt.scale == 0:
+        run = replace(run, scale=max(abs(branch.points[0].param), 1e-12))
+    done = sum(1 for s in branch.special_points
+               if s.type == "sequence_change" and s.info.get("continued"))
+    run = replace(run, max_sequence_changes=max(0, opt.max_sequence_changes - done))
+    # the old end marker is no longer the end of the branch
+    if branch.special_points and branch.special_points[-1].type == "end" and (
+            branch.special_points[-1].point is last):
+        branch.special_points.pop()
+    target = to if to is not None else branch.target
+    branch.target, branch.options = target, opt
+    branch.status, branch.message = "running", ""
+    return continue_gait(sol, branch.param, to=target, options=run, progress=progress,
+                         branch=branch, on_point=on_point)

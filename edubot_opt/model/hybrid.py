@@ -1,0 +1,493 @@
+"""Hybrid-system description in CasADi symbolics.
+
+A :class:`HybridSystem` is data: named states and parameters, modes with vector
+fields (and optional named outputs such as leg forces or energy), transitions
+(a scalar guard with a crossing direction, a target mode and a reset), terminal
+conditions that stop a simulation (roll-over, falling), and a Poincaré section
+for return maps (optionally with a symmetry, such as the mirror map of a
+half-stride). Nothing here knows about a particular model: models are written
+with this API in ``problems/``.
+
+Conventions
+-----------
+* A guard ``g(x, p)`` fires when it crosses zero in its ``direction``
+  (``+1``: from negative to positive, ``-1``: from positive to negative).
+* Section coordinates (the *chart*) are taken on the state just *before* the
+  section transition fires; ``lift`` maps chart coordinates back to such a
+  state, lying on the guard, in the section's ``pre_mode``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import casadi as ca
+import numpy as np
+
+from edubot_opt.core.errors import ModelError, ParameterError
+
+__all__ = [
+    "StateVar",
+    "Parameter",
+    "Mode",
+    "Transition",
+    "Terminal",
+    "Symmetry",
+    "Section",
+    "HybridSystem",
+]
+
+
+@dataclass(frozen=True)
+class StateVar:
+    """A named continuous state with a unit."""
+
+    name: str
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A named model parameter with a default value and a valid range.
+
+    Parameters
+    ----------
+    name, default, unit, description
+        Identification and default value.
+    lower, upper
+        Bounds of the valid range.
+    lower_strict, upper_strict
+        Whether the bound itself is excluded (``> lower`` rather than ``>= lower``).
+    """
+
+    name: str
+    default: float
+    unit: str = ""
+    lower: float = -math.inf
+    upper: float = math.inf
+    lower_strict: bool = False
+    upper_strict: bool = False
+    description: str = ""
+
+    def range_text(self) -> str:
+        """Human-readable valid range, e.g. ``'> 0'`` or ``'>= 1'``."""
+        parts = []
+        if self.lower > -math.inf:
+            parts.append(f"{'>' if self.lower_strict else '>='} {self.lower:g}")
+        if self.upper < math.inf:
+            parts.append(f"{'<' if self.upper_strict else '<='} {self.upper:g}")
+        return " and ".join(parts) if parts else "any finite value"
+
+    def validate(self, value: object) -> float:
+        """Return ``value`` as a float or raise :class:`ParameterError`."""
+        try:
+            v = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"parameter {self.name} = {value!r} is not a number; valid: {self.range_text()}"
+            ) from None
+        ok = math.isfinite(v)
+        if ok and self.lower > -math.inf:
+            ok = v > self.lower if self.lower_strict else v >= self.lower
+        if ok and self.upper < math.inf:
+            ok = v < self.upper if self.upper_strict else v <= self.upper
+        if not ok:
+            raise ParameterError(
+                f"parameter {self.name} = {v!r} is outside its valid range: "
+                f"{self.name} must be finite and {self.range_text()}"
+            )
+        return v
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A discrete mode: its vector field and named outputs (symbolic in ``x, p``)."""
+
+    name: str
+    rhs: ca.SX
+    outputs: Mapping[str, ca.SX]
+    info: Mapping[str, object] = field(default_factory=dict)
+    domain: ca.SX | None = None  #: expressions that are >= 0 wherever the mode is valid
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A guarded jump ``source -> target`` with reset ``x+ = reset(x-, p)``."""
+
+    name: str
+    source: str
+    target: str
+    guard: ca.SX
+    direction: int
+    reset: ca.SX | None = None
+    info: Mapping[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Terminal:
+    """A condition that ends a simulation with a named physical outcome."""
+
+    name: str
+    guard: ca.SX
+    direction: int
+    message: str
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    """A discrete symmetry ``(x, mode) -> (state_map(x), mode_map[mode])``."""
+
+    state_map: ca.SX
+    mode_map: Mapping[str, str]
+
+
+@dataclass(frozen=True)
+class Section:
+    """A Poincaré section made of one or more transitions.
+
+    Attributes
+    ----------
+    transitions
+        ``(source mode, transition name)`` pairs whose firing is a section crossing.
+    pre_mode
+        Mode from which ``lift`` states start (the section transition fires at once).
+    chart, chart_names
+        Section coordinates as a function of the pre-event state.
+    lift
+        Pre-event state as a function of the chart coordinates ``q`` and ``p``.
+    symmetry
+        If given, return maps are composed with it (``z -> S P(z)``).
+    """
+
+    transitions: frozenset[tuple[str, str]]
+    pre_mode: str
+    chart: ca.SX
+    chart_names: tuple[str, ...]
+    lift: ca.SX
+    q: ca.SX
+    symmetry: Symmetry | None = None
+
+
+class HybridSystem:
+    """A hybrid dynamical system described with CasADi ``SX`` expressions.
+
+    Parameters
+    ----------
+    name
+        Model name (used in reports and files).
+    states
+        Continuous states, in order.
+    parameters
+        Model parameters, in order.
+    description
+        One-paragraph description for reports.
+
+    Examples
+    --------
+    >>> sys = HybridSystem("bouncer", [StateVar("y"), StateVar("v")], [Parameter("g", 9.81)])
+    >>> y, v, g = sys.sym("y"), sys.sym("v"), sys.sym("g")
+    >>> sys.add_mode("fall", ca.vertcat(v, -g))
+    >>> sys.add_transition("impact", "fall", "fall", y, -1, reset=ca.vertcat(y, -0.9 * v))
+    """
+
+    def __init__(
+        self,
+        name: str,
+        states: Sequence[StateVar],
+        parameters: Sequence[Parameter],
+        description: str = "",
+    ) -> None:
+        self.name = name
+        self.description = description
+        self.states = tuple(states)
+        self.parameters = tuple(parameters)
+        names = [s.name for s in self.states] + [q.name for q in self.parameters]
+        if len(set(names)) != len(names):
+            raise ModelError(f"state and parameter names must be unique, got {names}")
+        self.x = ca.SX.sym("x", len(self.states))
+        self.p = ca.SX.sym("p", len(self.parameters))
+        self._modes: dict[str, Mode] = {}
+        self._transitions: dict[str, list[Transition]] = {}
+        self._terminals: list[Terminal] = []
+        self.section: Section | None = None
+        self._cache: dict[tuple, object] = {}
+        self.info: dict[str, object] = {}
+
+    # ------------------------------------------------------------------ names
+    @property
+    def nx(self) -> int:
+        return len(self.states)
+
+    @property
+    def np(self) -> int:
+        return len(self.parameters)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(q.name for q in self.parameters)
+
+    @property
+    def modes(self) -> Mapping[str, Mode]:
+        return MappingProxyType(self._modes)
+
+    @property
+    def terminals(self) -> tuple[Terminal, ...]:
+        return tuple(self._terminals)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        first = next(iter(self._modes.values()), None)
+        return tuple(first.outputs) if first else ()
+
+    def sym(self, name: str) -> ca.SX:
+        """Symbol of the state or parameter called ``name``."""
+        if name in self.state_names:
+            return self.x[self.state_names.index(name)]
+        if name in self.parameter_names:
+            return self.p[self.parameter_names.index(name)]
+        raise ModelError(
+            f"{name!r} is neither a state {self.state_names} nor a parameter "
+            f"{self.parameter_names} of model {self.name}"
+        )
+
+    def state_index(self, name: str) -> int:
+        """Index of state ``name``."""
+        if name not in self.state_names:
+            raise ModelError(f"unknown state {name!r}; states are {self.state_names}")
+        return self.state_names.index(name)
+
+    # ------------------------------------------------------------- building
+    def _column(self, expr: ca.SX | Sequence, n: int, what: str) -> ca.SX:
+        e = ca.vertcat(*expr) if isinstance(expr, (list, tuple)) else ca.SX(expr)
+        if e.shape != (n, 1):
+            raise ModelError(f"{what} must have shape ({n}, 1), got {e.shape}")
+        return e
+
+    def _check_free(self, expr: ca.SX, what: str, extra: Sequence[ca.SX] = ()) -> None:
+        allowed = ca.vertcat(self.x, self.p, *extra)
+        f = ca.Function("check", [allowed], [expr], {"allow_free": True})
+        if f.has_free():
+            raise ModelError(
+                f"{what} depends on symbols other than the states and parameters: {f.free_sx()}"
+            )
+
+    def add_mode(
+        self,
+        name: str,
+        rhs: ca.SX | Sequence,
+        outputs: Mapping[str, ca.SX] | None = None,
+        info: Mapping[str, object] | None = None,
+        domain: Sequence[ca.SX] | None = None,
+    ) -> Mode:
+        """Add a mode with vector field ``rhs(x, p)`` and optional named outputs.
+
+        ``domain`` lists expressions that must stay ``>= 0`` along any admissible
+        trajectory in this mode (e.g. a grounded leg is compressed); periodic-orbit
+        solvers check them.
+        """
+        if name in self._modes:
+            raise ModelError(f"mode {name!r} is already defined")
+        rhs = self._column(rhs, self.nx, f"vector field of mode {name!r}")
+        self._check_free(rhs, f"vector field of mode {name!r}")
+        outs = {k: ca.SX(v) for k, v in (outputs or {}).items()}
+        if self._modes and set(outs) != set(self.output_names):
+            raise ModelError(
+                f"mode {name!r} has outputs {sorted(outs)}, other modes {sorted(self.output_names)}"
+            )
+        if self._modes:
+            outs = {k: outs[k] for k in self.output_names}
+        dom = ca.vertcat(*domain) if domain else ca.SX(0, 1)
+        self._check_free(dom, f"domain of mode {name!r}")
+        mode = Mode(name, rhs, MappingProxyType(outs), MappingProxyType(dict(info or {})), dom)
+        self._modes[name] = mode
+        self._transitions[name] = []
+        return mode
+
+    def _need_mode(self, name: str) -> Mode:
+        if name not in self._modes:
+            raise ModelError(f"unknown mode {name!r}; modes are {list(self._modes)}")
+        return self._modes[name]
+
+    def add_transition(
+        self,
+        name: str,
+        source: str,
+        target: str,
+        guard: ca.SX,
+        direction: int,
+        reset: ca.SX | Sequence | None = None,
+        info: Mapping[str, object] | None = None,
+    ) -> Transition:
+        """Add a guarded transition; ``reset=None`` is the identity map."""
+        self._need_mode(source)
+        self._need_mode(target)
+        if direction not in (-1, 1):
+            raise ModelError(f"direction of transition {name!r} must be +1 or -1, got {direction}")
+        guard = self._column(guard, 1, f"guard of transition {name!r}")
+        self._check_free(guard, f"guard of transition {name!r}")
+        if reset is not None:
+            reset = self._column(reset, self.nx, f"reset of transition {name!r}")
+            self._check_free(reset, f"reset of transition {name!r}")
+        if any(t.name == name for t in self._transitions[source]):
+            raise ModelError(f"mode {source!r} already has a transition called {name!r}")
+        tr = Transition(
+            name, source, target, guard, direction, reset, MappingProxyType(dict(info or {}))
+        )
+        self._transitions[source].append(tr)
+        return tr
+
+    def add_terminal(self, name: str, guard: ca.SX, direction: int, message: str) -> Terminal:
+        """Add a condition (active in every mode) that ends simulations."""
+        if direction not in (-1, 1):
+            raise ModelError(f"direction of terminal {name!r} must be +1 or -1, got {direction}")
+        guard = self._column(guard, 1, f"guard of terminal {name!r}")
+        self._check_free(guard, f"guard of terminal {name!r}")
+        term = Terminal(name, guard, direction, message)
+        self._terminals.append(term)
+        return term
+
+    def set_section(
+        self,
+        transitions: Sequence[tuple[str, str]],
+        pre_mode: str,
+        chart: Sequence | ca.SX,
+        chart_names: Sequence[str],
+        lift: Callable[[ca.SX], ca.SX | Sequence],
+        symmetry: Symmetry | None = None,
+    ) -> Section:
+        """Define the Poincaré section used by return maps."""
+        self._need_mode(pre_mode)
+        transitions = [tuple(t) for t in transitions]
+        for m, name in transitions:
+            self.transition(m, name)  # raises for an unknown mode or transition
+        chart = self._column(chart, len(chart_names), "section chart")
+        q = ca.SX.sym("q", len(chart_names))
+        lifted = self._column(lift(q), self.nx, "section lift")
+        self._check_free(lifted, "section lift", extra=[q])
+        if symmetry is not None:
+            sm = self._column(symmetry.state_map, self.nx, "symmetry state map")
+            for m_from, m_to in symmetry.mode_map.items():
+                self._need_mode(m_from)
+                self._need_mode(m_to)
+            symmetry = Symmetry(sm, MappingProxyType(dict(symmetry.mode_map)))
+        self.section = Section(
+            frozenset(transitions), pre_mode, chart, tuple(chart_names), lifted, q, symmetry
+        )
+        return self.section
+
+    # ---------------------------------------------------------------- queries
+    def transitions_from(self, mode: str) -> tuple[Transition, ...]:
+        """Transitions leaving ``mode``, in definition order."""
+        self._need_mode(mode)
+        return tuple(self._transitions[mode])
+
+    def transition(self, mode: str, name: str) -> Transition:
+        """The transition called ``name`` leaving ``mode``."""
+        for tr in self.transitions_from(mode):
+            if tr.name == name:
+                return tr
+        raise ModelError(
+            f"mode {mode!r} has no transition {name!r}; it has "
+            f"{[t.name for t in self.transitions_from(mode)]}"
+        )
+
+    def parameter(self, name: str) -> Parameter:
+        for q in self.parameters:
+            if q.name == name:
+                return q
+        raise ParameterError(
+            f"unknown parameter {name!r} for model {self.name}; valid names: "
+            f"{', '.join(self.parameter_names)}"
+        )
+
+    def param_vector(self, values: Mapping[str, float] | None = None, strict: bool = False):
+        """Validated numeric parameter vector from ``values`` (defaults fill the rest).
+
+        With ``strict=True`` names the model does not have are an error; otherwise
+        they are ignored (a preset may carry parameters of other variants).
+        """
+        values = dict(values or {})
+        if strict:
+            for k in values:
+                self.parameter(k)
+        return np.array([q.validate(values.get(q.name, q.default)) for q in self.parameters])
+
+    def param_dict(self, p: Sequence[float]) -> dict[str, float]:
+        """Parameter vector back to a name -> value mapping."""
+        values = np.asarray(p, float)
+        return {q.name: float(v) for q, v in zip(self.parameters, values, strict=False)}
+
+    # ---------------------------------------------------------- compilation
+    def function(self, key: str, *args) -> ca.Function:
+        """Cached CasADi ``Function`` objects of the model.
+
+        ``function('rhs', mode)``, ``function('outputs', mode)``,
+        ``function('guards', mode)`` (transitions then terminals),
+        ``function('guard_rates', mode)`` (time derivative of the guards),
+        ``function('reset', mode, name)``, ``function('chart')``,
+        ``function('lift')``, ``function('symmetry')``.
+        """
+        ck = (key, *args)
+        tag = re.sub(r"[^0-9A-Za-z]+", "_", "_".join(str(a) for a in args)).strip("_")
+        if ck in self._cache:
+            return self._cache[ck]  # type: ignore[return-value]
+        x, p = self.x, self.p
+        if key == "rhs":
+            rhs = self._need_mode(args[0]).rhs
+            f = ca.Function(f"rhs_{tag}", [x, p], [rhs], ["x", "p"], ["xdot"])
+        elif key == "outputs":
+            m = self._need_mode(args[0])
+            outs = ca.vertcat(*m.outputs.values()) if m.outputs else ca.SX(0, 1)
+            f = ca.Function(f"out_{tag}", [x, p], [outs], ["x", "p"], ["y"])
+        elif key == "domain":
+            m = self._need_mode(args[0])
+            f = ca.Function(f"domain_{tag}", [x, p], [m.domain], ["x", "p"], ["d"])
+        elif key in ("guards", "guard_rates"):
+            m = self._need_mode(args[0])
+            g = ca.vertcat(
+                *[t.guard for t in self._transitions[m.name]], *[t.guard for t in self._terminals]
+            )
+            if g.shape[0] == 0:
+                g = ca.SX(0, 1)
+            if key == "guard_rates":
+                g = ca.jtimes(g, x, m.rhs)
+            f = ca.Function(f"{key}_{tag}", [x, p], [g], ["x", "p"], ["g"])
+        elif key == "reset":
+            tr = self.transition(args[0], args[1])
+            r = x if tr.reset is None else tr.reset
+            f = ca.Function(f"reset_{tag}", [x, p], [r], ["x", "p"], ["xplus"])
+        elif key in ("chart", "lift", "symmetry"):
+            sec = self.require_section()
+            if key == "chart":
+                f = ca.Function("chart", [x, p], [sec.chart], ["x", "p"], ["q"])
+            elif key == "lift":
+                f = ca.Function("lift", [sec.q, p], [sec.lift], ["q", "p"], ["x"])
+            else:
+                if sec.symmetry is None:
+                    raise ModelError(f"model {self.name} has no section symmetry")
+                f = ca.Function("symmetry", [x, p], [sec.symmetry.state_map], ["x", "p"], ["xs"])
+        else:
+            raise ModelError(f"unknown function kind {key!r}")
+        self._cache[ck] = f
+        return f
+
+    def require_section(self) -> Section:
+        if self.section is None:
+            raise ModelError(f"model {self.name} defines no Poincaré section")
+        return self.section
+
+    def __repr__(self) -> str:
+        ntr = sum(len(v) for v in self._transitions.values())
+        return (
+            f"HybridSystem({self.name!r}, states={self.state_names}, "
+            f"{len(self._modes)} modes, {ntr} transitions)"
+        )

@@ -1,0 +1,533 @@
+"""Solve a gait BVP with IPOPT and check the result independently.
+
+:class:`GaitSolver` builds the NLP of a :class:`~edubot_opt.orbit.transcription.ShootingBVP`
+once (model parameters are NLP parameters) and solves it for any parameter
+value. Every :class:`GaitSolution` carries
+
+* the IPOPT status and the largest constraint violation (``residual``),
+* an error estimate: the distance between the BVP's end state and an
+  independent adaptive high-precision simulation of the found orbit,
+* an admissibility verdict: each segment re-simulated adaptively must fire its
+  scheduled event first, at the scheduled time, with no other guard (or
+  terminal condition) crossing and the mode's domain (grounded legs compressed,
+  airborne legs not) respected on a dense grid; durations must be positive.
+
+A solution that fails any check has ``success = False`` and a message naming
+the segment and the condition; it is never reported as a gait.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from edubot_opt.core.errors import ModelError
+from edubot_opt.core.options import check_choice, check_range
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
+from edubot_opt.sim.simulate import SimOptions, SimStatus, compiled, simulate
+
+__all__ = ["SolveOptions", "GaitSolver", "GaitSolution", "Admissibility"]
+
+# IPOPT statuses after which the residual check decides (the BVP has no objective)
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Options of :class:`GaitSolver`.
+
+    Attributes
+    ----------
+    tol
+        Largest accepted constraint violation of the converged BVP.
+    max_iter
+        IPOPT iteration limit.
+    print_level
+        IPOPT verbosity (0 silent).
+    verify_rtol
+        Relative tolerance of the independent adaptive re-simulation.
+    domain_tol
+        Slack of the domain inequalities (m, for leg compressions).
+    min_duration
+        Segment durations at or below this (s) make a solution inadmissible.
+    dense_points
+        Samples per segment for the domain and guard checks.
+    hessian
+        ``'exact'``, ``'limited-memory'`` or ``'auto'``. A gait BVP is square (as
+        many equations as unknowns, no objective), so the Newton step is fixed by
+        the constraint Jacobian alone and the Hessian cannot change it: ``'auto'``
+        uses exact second derivatives only when the NLP has degrees of freedom.
+    unfolding_tol
+        Largest accepted unfolding parameter of a fixed-energy BVP; it absorbs
+        the integrator's energy drift, so it is of the order of the
+        discretisation error, not of rounding.
+    """
+
+    tol: float = 1e-12
+    max_iter: int = 100
+    print_level: int = 0
+    verify_rtol: float = 1e-13
+    domain_tol: float = 1e-9
+    min_duration: float = 1e-9
+    dense_points: int = 400
+    hessian: str = "auto"
+    unfolding_tol: float = 1e-8
+
+    def __post_init__(self) -> None:
+        o = "SolveOptions"
+        check_range(o, "tol", self.tol, 0.0, 1e-3, lower_strict=True)
+        check_range(o, "max_iter", self.max_iter, 0, 100_000, integer=True)
+        check_range(o, "print_level", self.print_level, 0, 12, integer=True)
+        check_range(o, "verify_rtol", self.verify_rtol, 1e-15, 1e-6)
+        check_range(o, "domain_tol", self.domain_tol, 0.0, 1.0)
+        check_range(o, "min_duration", self.min_duration, 0.0, 1.0)
+        check_range(o, "dense_points", self.dense_points, 2, 10**6, integer=True)
+        check_range(o, "unfolding_tol", self.unfolding_tol, 0.0, 1.0)
+        check_choice(o, "hessian", self.hessian, ("auto", "exact", "limited-memory"))
+
+
+@dataclass(frozen=True)
+class Admissibility:
+    """Outcome of the admissibility check of a solved orbit."""
+
+    admissible: bool
+    message: str
+    segment: int | None = None
+    error_estimate: float = math.nan
+    segment_errors: tuple[float, ...] = ()
+    #: ``'duration'``, ``'guard'``, ``'early_event'``, ``'domain'``, ``'sequence'``,
+    #: ``'unfolding'``, ``'simulation'`` or ``''`` (admissible / not checked)
+    kind: str = ""
+    guard: str | None = None
+    margin: float = math.nan
+
+
+@dataclass
+class GaitSolution:
+    """A solved (or failed) periodic-orbit BVP.
+
+    Attributes
+    ----------
+    success
+        Converged, residual within tolerance and admissible.
+    message
+        What happened (names the segment and condition on failure).
+    z0, q0
+        Section state (pre-event) and its chart coordinates.
+    durations, event_times
+        Segment durations; times of the scheduled events after ``e_0``.
+    period
+        Sum of the durations (a half-stride for a mirrored gait).
+    residual
+        Largest constraint violation.
+    error_estimate
+        Distance of the BVP end state from an adaptive simulation at ``verify_rtol``.
+    """
+
+    success: bool
+    message: str
+    system: HybridSystem
+    bvp: ShootingBVP
+    params: np.ndarray
+    w: np.ndarray
+    z0: np.ndarray
+    q0: np.ndarray
+    durations: np.ndarray
+    period: float
+    residual: float
+    error_estimate: float
+    admissible: bool
+    admissibility: Admissibility
+    ipopt_status: str
+    iterations: int
+    solve_time: float
+    energy: float | None = None
+    unfolding: float = 0.0
+    _floquet: object = field(default=None, repr=False)
+    solver: GaitSolver | None = field(default=None, repr=False)
+
+    @property
+    def sequence(self) -> tuple[str, ...]:
+        return self.bvp.schedule.events
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        return self.bvp.schedule.modes
+
+    @property
+    def event_times(self) -> np.ndarray:
+        return np.cumsum(self.durations)
+
+    @property
+    def converged(self) -> bool:
+        return self.ipopt_status in _CONVERGED and self.residual <= self.bvp_tol
+
+    bvp_tol: float = 1e-12
+
+    def touchdown(self) -> dict[str, float]:
+        """Section state as a name -> value mapping."""
+        return {n: float(v) for n, v in zip(self.system.state_names, self.z0, strict=True)}
+
+    def floquet(self):
+        """Floquet multipliers from sensitivities (cached); see :mod:`edubot_opt.orbit.floquet`."""
+        if self._floquet is None:
+            from edubot_opt.orbit.floquet import floquet_from_solution
+
+            self._floquet = floquet_from_solution(self)
+        return self._floquet
+
+    def simulate(self, half_strides: int = 1, options: SimOptions | None = None):
+        """Simulate from the section state for ``half_strides`` section crossings."""
+        sec = self.system.require_section()
+        return simulate(self.system, self.z0, sec.pre_mode, self.params,
+                        section_crossings=half_strides,
+                        options=options or SimOptions(rtol=1e-12, atol=1e-14, t_max=1e3))
+
+    def to_dict(self, multipliers: bool = True) -> dict:
+        """JSON-ready summary (the ``--json`` object of ``edubot-opt fixed-point``)."""
+        d = {
+            "success": bool(self.success),
+            "message": self.message,
+            "model": self.system.name,
+            "parameters": self.system.param_dict(self.params),
+            "touchdown": self.touchdown(),
+            "section": dict(zip(self.system.require_section().chart_names,
+                                map(float, self.q0), strict=True)),
+            "sequence": list(self.sequence),
+            "modes": list(self.modes),
+            "durations": [float(t) for t in self.durations],
+            "event_times": [float(t) for t in self.event_times],
+            "period": float(self.period),
+            "residual": float(self.residual),
+            "error_estimate": float(self.error_estimate),
+            "admissible": bool(self.admissible),
+            "ipopt_status": self.ipopt_status,
+            "iterations": int(self.iterations),
+            "solve_time": float(self.solve_time),
+        }
+        if self.energy is not None:
+            d["energy"] = float(self.energy)
+            d["unfolding"] = float(self.unfolding)
+        if multipliers and self.success:  # an inadmissible orbit is no gait
+            fl = self.floquet()
+            d.update(fl.to_dict())
+        return d
+
+    def to_json(self, **kw) -> str:
+        """Strict JSON (non-finite numbers become ``null``)."""
+        return json.dumps(_finite(self.to_dict()), indent=2, allow_nan=False, **kw)
+
+    def report(self, **kw) -> str:
+        """Markdown stability report; see :func:`edubot_opt.io.report.stability_report`."""
+        from edubot_opt.io.report import stability_report
+
+        return stability_report(self, **kw)
+
+    def plot(self, ax=None):
+        """Plot the orbit's states against time (see :mod:`edubot_opt.viz.gait`)."""
+        from edubot_opt.viz.gait import plot_gait
+
+        return plot_gait(self, ax=ax)
+
+
+def _finite(obj):
+    """``obj`` with non-finite floats replaced by ``None`` (for strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+class GaitSolver:
+    """Build a gait BVP's NLP once and solve it for any parameters.
+
+    Parameters
+    ----------
+    system, sequence, transcription, energy, nodes
+        See :class:`~edubot_opt.orbit.transcription.ShootingBVP`.
+    options
+        :class:`SolveOptions`.
+    """
+
+    def __init__(
+        self,
+        system: HybridSystem,
+        sequence: Sequence[str] | str,
+        transcription: TranscriptionOptions | None = None,
+        energy: str | None = None,
+        options: SolveOptions | None = None,
+        nodes: Sequence[int] | None = None,
+    ) -> None:
+        self.system = system
+        self.options = options or SolveOptions()
+        self.bvp = bvp = ShootingBVP(system, sequence, transcription, energy, nodes)
+        nlp = {"x": bvp._w, "p": bvp._P, "f": 0, "g": bvp.g}
+        hess = self.options.hessian
+        if hess == "auto":
+            hess = "limited-memory" if bvp.g.shape[0] == bvp.layout.size else "exact"
+        self._ipopt_opts = {
+            "expand": True,
+            "print_time": False,
+            "error_on_fail": False,
+            "show_eval_warnings": False,  # IPOPT backs off from NaN trial points by itself
+            "ipopt": {
+                "print_level": self.options.print_level,
+                "sb": "yes",
+                "tol": 1e-12,
+                "constr_viol_tol": self.options.tol,
+                "hessian_approximation": hess,
+                "max_iter": self.options.max_iter,
+                "mu_strategy": "adaptive",
+                "bound_relax_factor": 0.0,
+            },
+        }
+        self.solver = ca.nlpsol("gait", "ipopt", nlp, self._ipopt_opts)
+        self.lbx, self.ubx = bvp.bounds()
+
+    def solve(
+        self,
+        params: Sequence[float] | Mapping[str, float],
+        guess: Sequence[float],
+        energy: float | None = None,
+        verify: bool | str = True,
+    ) -> GaitSolution:
+        """Solve from the decision-vector ``guess`` (e.g. ``bvp.guess_from_simulation``).
+
+        ``verify``: ``True`` (independent adaptive re-simulation), ``'fast'``
+        (fine-grid check, see :func:`check_admissibility_fast`) or ``False``.
+        """
+        sys = self.system
+        p = sys.param_vector(params) if isinstance(params, Mapping) else np.asarray(params, float)
+        P = self.bvp.nlp_params(p, energy)
+        guess = np.asarray(guess, float)
+        if guess.shape != (self.bvp.layout.size,):
+            raise ModelError(f"guess must have {self.bvp.layout.size} entries, got {guess.shape}")
+        t0 = time.perf_counter()
+        sol = self.solver(x0=guess, p=P, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
+        elapsed = time.perf_counter() - t0
+        stats = self.solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        g = np.asarray(sol["g"]).ravel()
+        return self._finish(p, P, w, g, stats, elapsed, energy, verify)
+
+    def _finish(self, p, P, w, g, stats, elapsed, energy, verify) -> GaitSolution:
+        bvp, opt = self.bvp, self.options
+        parts = bvp.unpack(w)
+        resid = float(np.max(np.abs(g))) if len(g) else 0.0
+        status = str(stats.get("return_status", "unknown"))
+        iters = int(stats.get("iter_count", -1))
+        chart = self.system.function("chart")
+        q0 = np.asarray(chart(parts["z0"], p)).ravel()
+        if status not in _CONVERGED:
+            worst = int(np.argmax(np.abs(g))) if len(g) else 0
+            msg = (f"IPOPT did not converge ({status}, {iters} iterations); largest violation "
+                   f"{resid:.3g} in {bvp.g_labels[worst]}")
+            adm = Admissibility(False, "not checked: not converged")
+            ok = False
+        elif resid > opt.tol:
+            worst = int(np.argmax(np.abs(g)))
+            msg = f"constraint violation {resid:.3g} > {opt.tol:g} in {bvp.g_labels[worst]}"
+            adm = Admissibility(False, "not checked: residual too large")
+            ok = False
+        else:
+            if verify == "fast":
+                adm = check_admissibility_fast(self.system, bvp, w, p, opt)
+            elif verify:
+                adm = check_admissibility(self.system, bvp, w, p, opt)
+            else:
+                adm = Admissibility(True, "not checked (verify=False)")
+            ok = adm.admissible
+            msg = "converged and admissible" if ok else f"inadmissible: {adm.message}"
+        return GaitSolution(
+            success=ok, message=msg, system=self.system, bvp=bvp, params=p, w=w,
+            z0=parts["z0"], q0=q0, durations=parts["T"], period=float(np.sum(parts["T"])),
+            residual=resid, error_estimate=adm.error_estimate, admissible=adm.admissible,
+            admissibility=adm, ipopt_status=status, iterations=iters, solve_time=elapsed,
+            energy=energy, unfolding=parts["lam"], bvp_tol=opt.tol, solver=self,
+        )
+
+
+def segment_margins(system: HybridSystem, bvp: ShootingBVP, w, p, j: int, opt: SolveOptions):
+    """Dense re-simulation of segment ``j`` and its admissibility margins.
+
+    Returns ``(xs, margins, domain_min)``: ``margins[name]`` is the largest value
+    of ``direction * guard`` over the segment (the scheduled guard without its
+    final crossing), so a guard fires inside the segment iff its margin is
+    ``> 0``; ``domain_min`` is the smallest domain expression (``< 0`` violates).
+    Margins are smooth in the parameters, which lets continuation locate grazing.
+    """
+    parts = bvp.unpack(w)
+    m = bvp.schedule.modes[j]
+    tr = bvp.schedule.transitions[j + 1]
+    Tj = float(parts["T"][j])
+    c = compiled(system, m)
+    c.rhs.set(1, p)
+    c.guards.set(1, p)
+    sol = solve_ivp(lambda t, y, c=c: c.rhs(y, None).copy(), (0.0, max(Tj, 1e-300)),
+                    parts["X"][j][0], method="DOP853", rtol=opt.verify_rtol,
+                    atol=opt.verify_rtol * 1e-2, dense_output=True)
+    if sol.status != 0:
+        raise ArithmeticError(f"segment {j} ({m}): re-simulation failed: {sol.message}")
+    ts = np.linspace(0.0, Tj, opt.dense_points)
+    xs = sol.sol(ts).T
+    G = np.array([np.array(c.guards(x, None)) for x in xs])
+    names = [t.name for t in c.transitions] + [t.name for t in c.terminals]
+    margins = {}
+    for k, d in enumerate(c.directions):
+        vals = d * G[:, k]
+        if abs(vals[0]) <= opt.domain_tol:
+            # a guard starting on zero and moving in its direction (a self-transition
+            # with the identity reset, e.g. the spiral's section) cannot fire before
+            # it has been back on its non-firing side
+            back = np.nonzero(vals[1:] <= 0)[0]
+            first = back[0] + 1 if len(back) else len(vals)
+            vals = np.concatenate([vals[:1], np.minimum(vals[1:first], 0.0), vals[first:]])
+        if names[k] == tr.name:
+            # the scheduled guard must stay on its side until the end; the values just
+            # after the start are excluded when it starts on zero (it cannot fire there)
+            vals = vals[1:-2] if len(vals) > 3 else vals[:0]
+        else:
+            # a guard starting on zero and moving away (just fired) is not a crossing
+            vals = vals[1:]
+        margins[names[k]] = float(np.max(vals)) if len(vals) else -math.inf
+    dom = system.function("domain", m)
+    dmin = math.inf
+    if dom.nnz_out(0):
+        dmin = float(np.min(np.asarray(dom.map(len(ts))(xs.T, p))))
+    return xs, margins, dmin
+
+
+def check_admissibility_fast(
+    system: HybridSystem, bvp: ShootingBVP, w, p, opt: SolveOptions
+) -> Admissibility:
+    """Admissibility from one CasADi evaluation of the orbit on a fine RK grid.
+
+    The same conditions as :func:`check_admissibility` (durations, guards,
+    domains, unfolding), sampled at the steps of a flow with four times the
+    BVP's steps; the error estimate is the step-doubling difference between
+    that flow and the BVP's at each segment end. Used along continuation
+    branches, with the full adaptive check at intervals.
+    """
+    sch = bvp.schedule
+    parts = bvp.unpack(w)
+    T = parts["T"]
+    P = bvp.nlp_params(p, 0.0 if bvp.energy else None)
+    out = bvp.samples()(w, P)
+    ends = np.asarray(bvp.ends(w, P)).T
+    errs = []
+    z0 = parts["z0"]
+
+    def wrong_direction(k: int) -> Admissibility | None:
+        """Every scheduled event must cross its guard in its direction."""
+        tr = sch.transitions[k]
+        xm = z0 if k == 0 else ends[k - 1]
+        rate = float(np.asarray(system.function("guard_rates", tr.source)(xm, p)).ravel()[
+            [t.name for t in system.transitions_from(tr.source)].index(tr.name)])
+        if tr.direction * rate > 0:
+            return None
+        return Admissibility(False, f"event {k} ({tr.name}) crosses its guard against its "
+                             f"direction (rate {rate:.3g})", max(k - 1, 0),
+                             kind="direction", guard=tr.name, margin=tr.direction * rate)
+
+    if (bad := wrong_direction(0)) is not None:
+        return bad
+    for j, m in enumerate(sch.modes):
+        tr = sch.transitions[j + 1]
+        if T[j] <= opt.min_duration:
+            return Admissibility(False, f"segment {j} ({m}) has duration {T[j]:.3g} s <= "
+                                 f"{opt.min_duration:g} s before {tr.name}", j,
+                                 kind="duration", margin=float(T[j]))
+        X, G, D = (np.asarray(out[4 * j + i]) for i in range(3))
+        names = [t.name for t in system.transitions_from(m)] + [t.name for t in system.terminals]
+        for k, name in enumerate(names):
+            # a guard fires where direction * guard goes from <= 0 to > 0; the final
+            # crossing of the scheduled guard is its event
+            g = G[k, :-1] if name == tr.name else G[k]
+            if abs(g[0]) <= opt.domain_tol:
+                # starting on zero and moving in its direction (a self-transition with the
+                # identity reset): it cannot fire before it is back on its non-firing side
+                back = np.nonzero(g[1:] <= 0)[0]
+                first = back[0] + 1 if len(back) else len(g)
+                g = np.concatenate([g[:1], np.minimum(g[1:first], 0.0), g[first:]])
+            fired = np.nonzero((g[:-1] <= 0) & (g[1:] > opt.domain_tol))[0]
+            if len(fired):
+                val = float(np.max(g[fired[0] + 1:]))
+                what = "its scheduled event" if name == tr.name else "unscheduled guard"
+                return Admissibility(False, f"segment {j} ({m}): {what} {name} fires inside "
+                                     f"the segment (margin {val:.3g})", j,
+                                     kind="early_event" if name == tr.name else "guard",
+                                     guard=name, margin=val)
+        if D.size and np.min(D) < -opt.domain_tol:
+            return Admissibility(False, f"segment {j} ({m}): domain condition violated "
+                                 f"({np.min(D):.3g}; e.g. a grounded leg extended)", j,
+                                 kind="domain", margin=float(np.min(D)))
+        if (bad := wrong_direction(j + 1)) is not None:
+            return bad
+        errs.append(float(np.max(np.abs(X[:, -1] - ends[j]))))
+    lam = parts["lam"]
+    if abs(lam) > opt.unfolding_tol:
+        return Admissibility(False, f"unfolding parameter {lam:.3g} is not zero "
+                             f"(> {opt.unfolding_tol:g}): not an orbit of the conservative flow",
+                             None, math.nan, tuple(errs), kind="unfolding")
+    return Admissibility(True, "all segments admissible (fine-grid check)", None,
+                         float(max(errs)), tuple(errs))
+
+
+def check_admissibility(
+    system: HybridSystem, bvp: ShootingBVP, w, p, opt: SolveOptions
+) -> Admissibility:
+    """Admissibility and error estimate against an independent adaptive simulation.
+
+    First the fine-grid check of :func:`check_admissibility_fast` (durations,
+    every guard and terminal condition, domains, unfolding parameter); then the
+    orbit is simulated from ``z0`` by the event-driven simulator at
+    ``verify_rtol``: it must fire exactly the scheduled events, and the
+    distance between its section state and the BVP's is the error estimate.
+    """
+    fast = check_admissibility_fast(system, bvp, w, p, opt)
+    if not fast.admissible:
+        return fast
+    parts = bvp.unpack(w)
+    sch = bvp.schedule
+    T = parts["T"]
+    ends = np.asarray(bvp.ends(w, bvp.nlp_params(p, 0.0 if bvp.energy else None))).T
+    sec = system.require_section()
+    n_cross = sum((t.source, t.name) in sec.transitions for t in sch.transitions[1:])
+    sim = simulate(system, parts["z0"], sec.pre_mode, p, section_crossings=n_cross,
+                   options=SimOptions(rtol=opt.verify_rtol, atol=opt.verify_rtol * 1e-2,
+                                      t_max=10 * max(float(np.sum(T)), 1e-3)))
+    names = [e.name for e in sim.events]
+    if sim.status is not SimStatus.COMPLETED or names != list(sch.events):
+        return Admissibility(False, f"the adaptive simulation of the orbit follows "
+                             f"{' '.join(names)} ({sim.status.value}), not {sch.word}",
+                             None, math.nan, fast.segment_errors, kind="sequence")
+    # the simulated events at the scheduled times, states at the BVP's segment ends
+    ev = sim.events
+    seg_err = tuple(float(np.max(np.abs(ev[j + 1].state_before - ends[j])))
+                    for j in range(sch.n_segments))
+    dom_min = math.inf
+    for j, m in enumerate(sch.modes):
+        # the event instants appear twice (before and after); keep this mode's samples
+        in_mode = np.array([sim.modes[i] == m for i in sim.mode_index])
+        inside = (sim.t >= ev[j].time) & (sim.t <= ev[j + 1].time) & in_mode
+        dom = system.function("domain", m)
+        if dom.nnz_out(0) and np.any(inside):
+            X = sim.x[inside]
+            D = np.asarray(dom.map(len(X))(X.T, p))
+            dom_min = min(dom_min, float(np.min(D)))
+            if dom_min < -opt.domain_tol:
+                return Admissibility(False, f"segment {j} ({m}): domain condition violated in "
+                                     f"the adaptive simulation ({dom_min:.3g})", j,
+                                     kind="domain", margin=dom_min)
+    return Admissibility(True, "all segments admissible", None, float(max(seg_err)), seg_err)

@@ -1,0 +1,1226 @@
+"""EduBot analyses behind the paper's figures and claims (Burden 2006, sections 3-5).
+
+Everything here takes parameter values as a plain ``dict`` (a resolved preset,
+:func:`preset_params`), so it works unchanged for any EduBot preset. The pieces:
+
+* :class:`GaitFinder` solves period-one gaits of one model with a cache of BVP
+  solvers (one per event sequence), from seeds or after letting a stable gait
+  settle; :func:`find_gait` looks for the *dominant* gait (lands first on the
+  softer spring) or the *suppressed* one (lands first on the stiffer spring),
+  preferring ``edubot_gait`` of :mod:`edubot_opt_problems.edubot` when the model
+  module has it.
+* :func:`gait_trajectory` simulates a solved gait densely and attributes the leg
+  forces as a force plate would record them (Fig. 3, 8, 9): the middle leg
+  carries the ``k1`` spring, front and back share the ``k2`` spring equally.
+* :func:`perturbation_experiment` repeats the impulsive perturbations of Fig. 6
+  and :func:`classify_settling` (pure) names the gait the system settles to.
+* :func:`sweep_roll` and :func:`roll_trend` give the largest roll against
+  ``k1`` (Fig. 8, Table 1).
+* :func:`compute_results` runs all of it for a preset and
+  :func:`evaluate_claims` turns the numbers into the paper's claims, each
+  ``holds``, ``fails`` or ``undetermined`` with its evidence.
+
+Frames. Simulations run in the *physical* frame, where the springs swap sides
+in every flight (mode assignment ``A``: leg 1 carries ``k1``; ``B``: leg 1
+carries ``k2``). Fixed points live on the *canonical* chart ``(hd, th, thd)``
+of the mirrored half-stride map: a touchdown in assignment ``B`` is brought to
+it by the mirror ``S = diag(1, 1, -1, -1)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import edubot_opt_problems.edubot as edubot
+import numpy as np
+from edubot_opt_problems.edubot import default_energy, edubot_model, static_equilibrium
+
+from edubot_opt.core.errors import EdubotOptError, ModelError, NoReturnError
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.model.presets import get_preset
+from edubot_opt.orbit.gaits import discover, solve_gait
+from edubot_opt.orbit.solve import GaitSolution, GaitSolver
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import SimOptions, SimStatus, simulate
+
+__all__ = [
+    "PAPER_K", "PERTURBATION_K1", "PAPER_KICKS", "PAPER_KICK_AT", "TILT_LIMIT_DEG",
+    "CONSERVATIVE_SEED", "CONSERVATIVE_WORD", "DOMINANT_SEED", "GAITS",
+    "preset_params", "gait_kind", "GaitRecord", "GaitFinder", "find_gait",
+    "GaitTrajectory", "gait_trajectory", "Settling", "classify_settling", "settled_period",
+    "canonical_chart", "PerturbationResult", "perturbation_experiment", "RollSweep",
+    "sweep_roll", "RollTrend", "roll_trend", "PaperResults", "compute_results", "Claim",
+    "evaluate_claims", "VERDICTS",
+]
+
+#: spring constants of the paper's simulations (Figs. 5-7), N/m
+PAPER_K: dict[str, float] = {"k1": 1000.0, "k2": 2000.0}
+#: ``k1`` values of the two runs of Fig. 6, N/m
+PERTURBATION_K1: tuple[float, float] = (1000.0, 1500.0)
+#: Fig. 6 perturbations ``(delta hd [m/s], delta thd [rad/s])``, physical frame
+PAPER_KICKS: tuple[tuple[float, float], ...] = ((0.2, -2.0), (-0.4, -4.0))
+#: touchdowns at which they are applied
+PAPER_KICK_AT: tuple[int, ...] = (20, 40)
+#: the paper's bound on the roll angle, degrees
+TILT_LIMIT_DEG = 15.0
+#: section state near the conservative F -> L -> S -> R gait of the edubot preset
+CONSERVATIVE_SEED = (-0.4235, 0.105, -1.366)
+CONSERVATIVE_WORD = "TD1 TD2 LO1 LO2 TD2"
+#: section state near the dominant damped gait of the edubot preset
+DOMINANT_SEED = (-0.32151403, 0.01986953, -0.77409563)
+#: vertical touchdown rate of the paper's Fig. 5 slice, m/s
+SLICE_HD = -0.59
+GAITS = ("dominant", "suppressed")
+VERDICTS = ("holds", "fails", "undetermined")
+
+#: physical leg that carries the k1 spring in each mode assignment (problems/edubot.py)
+_K1_LEG = {"A": 1, "B": 2}
+
+
+# ------------------------------------------------------------------ parameters
+def preset_params(preset: str | Mapping[str, float] = "edubot",
+                  overrides: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Parameter values of a preset (by name) or of a mapping, with ``overrides``.
+
+    A named preset recomputes its derived values (``J = M w^2 / 3``) after the
+    overrides; a mapping is copied as is (its ``J`` is kept).
+    """
+    if isinstance(preset, Mapping):
+        return {**{k: float(v) for k, v in preset.items()}, **dict(overrides or {})}
+    return dict(get_preset(preset).resolve(overrides))
+
+
+def _model_params(system: HybridSystem, params: Mapping[str, float]) -> dict[str, float]:
+    return {n: float(params[n]) for n in system.parameter_names if n in params}
+
+
+def gait_kind(system: HybridSystem, sequence: Sequence[str]) -> str:
+    """``'dominant'`` if the gait lands first on the ``k1`` spring, else ``'suppressed'``.
+
+    The first event of a gait fires in the section's pre-event mode (assignment
+    ``A``); its transition's ``spring`` info says which spring lands first. With
+    ``k1 < k2`` (the paper) that is the soft leg, as in MODEL_NOTES and
+    ``edubot_gait``.
+    """
+    sec = system.require_section()
+    spring = system.transition(sec.pre_mode, sequence[0]).info.get("spring")
+    return "dominant" if spring == "k1" else "suppressed"
+
+
+# ------------------------------------------------------------------ gait records
+@dataclass
+class GaitRecord:
+    """A period-one gait that was looked for: found or not, and its key numbers.
+
+    Attributes
+    ----------
+    name
+        ``'dominant'``, ``'suppressed'`` or ``'conservative'``.
+    params
+        Parameter values it was sought at.
+    found, message
+        Whether a converged, admissible gait of that kind was found, and how.
+    q0, sequence
+        Touchdown chart state ``(hd, th, thd)`` and event sequence.
+    multipliers, spectral_radius, stable
+        Non-trivial half-stride multipliers and stability.
+    max_abs_th
+        Largest ``|th|`` over the orbit (rad), from a dense simulation.
+    solution
+        The :class:`~edubot_opt.orbit.solve.GaitSolution` (``None`` for records built by hand).
+    """
+
+    name: str
+    params: dict[str, float]
+    found: bool
+    message: str
+    q0: np.ndarray | None = None
+    sequence: tuple[str, ...] = ()
+    multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    spectral_radius: float = math.nan
+    stable: bool = False
+    max_abs_th: float = math.nan
+    solution: GaitSolution | None = field(default=None, repr=False)
+
+    @property
+    def max_roll_deg(self) -> float:
+        """Largest roll over the orbit in degrees."""
+        return math.degrees(self.max_abs_th)
+
+    @classmethod
+    def from_solution(cls, name: str, solution: GaitSolution, params: Mapping[str, float],
+                      message: str = "converged and admissible") -> GaitRecord:
+        """Record of a successful solution (multipliers and largest roll computed here)."""
+        fl = solution.floquet()
+        traj = gait_trajectory(solution, half_strides=1, params=params)
+        return cls(name, dict(params), True, message, solution.q0.copy(),
+                   tuple(solution.sequence), fl.multipliers.copy(), fl.spectral_radius,
+                   fl.stable, float(np.max(np.abs(traj.th))), solution)
+
+    @classmethod
+    def missing(cls, name: str, params: Mapping[str, float], message: str) -> GaitRecord:
+        """Record of a gait that was not found."""
+        return cls(name, dict(params), False, message)
+
+    def describe(self) -> str:
+        """One line: touchdown state, multipliers, stability, largest roll (or the failure)."""
+        if not self.found:
+            return f"{self.name}: not found ({self.message})"
+        q = ", ".join(f"{v:.6g}" for v in self.q0)
+        mults = ", ".join(_fmt_complex(m) for m in self.multipliers)
+        return (f"{self.name}: (hd, th, thd) = ({q}), multipliers {mults} "
+                f"(|max| {self.spectral_radius:.4g}, {'stable' if self.stable else 'unstable'}), "
+                f"max |th| {self.max_roll_deg:.3g} deg")
+
+
+def _fmt_complex(z: complex) -> str:
+    z = complex(z)
+    if abs(z.imag) < 1e-12:
+        return f"{z.real:.3g}"
+    return f"{z.real:.3g}{'+' if z.imag >= 0 else '-'}{abs(z.imag):.3g}i"
+
+
+# ------------------------------------------------------------------ gait finding
+def _closed(sequence: Sequence[str]) -> tuple[str, ...]:
+    """A simulated EduBot word closed as a mirrored period-one orbit.
+
+    The last event must be the mirror image of the first (``TD1`` first, from
+    assignment ``A``, is mirrored onto ``TD2`` from assignment ``B``); a word
+    read off a period-two orbit may end on the other leg.
+    """
+    seq = list(sequence)
+    first = seq[0]
+    if first[:2] == "TD" and first[-1] in "12":
+        seq[-1] = "TD" + ("2" if first[-1] == "1" else "1")
+    return tuple(seq)
+
+
+class GaitFinder:
+    """Solve period-one gaits of one model, reusing a BVP solver per event sequence.
+
+    Building a solver (CasADi ``nlpsol``) costs about a second; a solve with a
+    cached one a tenth of that, which is what makes parameter sweeps cheap.
+
+    Parameters
+    ----------
+    system
+        The (damped or conservative) EduBot model.
+    settle_options
+        Simulation options of the settling returns and sequence discovery.
+    """
+
+    def __init__(self, system: HybridSystem, settle_options: SimOptions | None = None) -> None:
+        self.system = system
+        self.settle_options = settle_options or SimOptions(rtol=1e-10, atol=1e-12, t_max=5.0)
+        self._solvers: dict[tuple[str, ...], GaitSolver] = {}
+
+    def solve(self, params: Mapping[str, float], q: Sequence[float],
+              sequence: Sequence[str] | str | None = None, settle: int = 0,
+              energy: float | None = None) -> GaitSolution | None:
+        """Solve near ``q``; ``None`` when there is no return or the sequence cannot be posed.
+
+        With ``sequence=None`` the sequence is the one the simulation follows
+        from ``q`` after ``settle`` mirrored returns (closed as a period-one word).
+        A failed IPOPT solve or an inadmissible orbit is returned (``success`` False).
+        """
+        system = self.system
+        p = system.param_vector(_model_params(system, params))
+        q = np.asarray(q, float)
+        try:
+            if sequence is None:
+                g = discover(system, p, q, settle=settle, options=self.settle_options)
+                q, sequence = g.q, _closed(g.sequence)
+            elif isinstance(sequence, str):
+                sequence = sequence.split()
+            key = tuple(sequence)
+            sol = solve_gait(system, p, q, sequence=key, energy=energy,
+                             solver=self._solvers.get(key))
+        except (NoReturnError, ModelError, ArithmeticError):
+            return None
+        if sol.solver is not None:
+            self._solvers.setdefault(key, sol.solver)
+        return sol
+
+    def settle(self, params: Mapping[str, float], q: Sequence[float], returns: int) -> np.ndarray:
+        """Chart state after ``returns`` mirrored returns from ``q`` (``nan`` on no return)."""
+        P = ReturnMap(self.system, _model_params(self.system, params),
+                      options=self.settle_options)
+        it = P.iterate(q, returns)
+        return it[-1] if len(it) == returns + 1 else np.full(P.dim, np.nan)
+
+
+def _headline(text) -> str:
+    """First clause of a long search message (``edubot_gait`` lists every attempt)."""
+    text = " ".join(str(text).split())
+    head, _, rest = text.partition(": attempt ")
+    n = text.count("attempt ")
+    return f"{head} ({n} attempts)" if rest else text[:160]
+
+
+def readme_start(params: Mapping[str, float]) -> np.ndarray:
+    """The README's start touchdown ``(hd, th, thd) = (-0.59, th0, 0)``, ``th0`` of eq. 8."""
+    return np.array([SLICE_HD, static_equilibrium(params)[2], 0.0])
+
+
+def find_gait(
+    finder: GaitFinder,
+    params: Mapping[str, float],
+    gait: str = "dominant",
+    seeds: Sequence[Sequence[float]] = (),
+    settle_returns: int = 40,
+    use_model_finder: bool = True,
+) -> GaitRecord:
+    """Look for the dominant or suppressed period-one gait at ``params``.
+
+    Tries, in order: ``edubot_gait(system, params, gait)`` of the model module
+    (when it exists and ``use_model_finder``), each seed with the sequence the
+    simulation follows from it, and (dominant only, when there is no
+    ``edubot_gait``, which does the same) the state reached after
+    ``settle_returns`` returns from the README start (static tilt, ``hd = -0.59``);
+    for the suppressed gait, the state each seed settles to after
+    ``settle_returns`` returns (a stable gait attracts it).
+    A candidate counts only if it converged, is admissible and lands first on
+    the right spring.
+
+    Returns
+    -------
+    GaitRecord
+        ``found`` False (with what was tried) when nothing qualified.
+    """
+    if gait not in GAITS:
+        raise ValueError(f"gait = {gait!r} is invalid; valid: {GAITS}")
+    system = finder.system
+    tried: list[str] = []
+
+    def accept(sol: GaitSolution | None, how: str) -> GaitRecord | None:
+        if sol is None:
+            tried.append(f"{how}: no return / sequence not posable")
+            return None
+        if not sol.success:
+            tried.append(f"{how}: {sol.message.split(';')[0][:120]}")
+            return None
+        kind = gait_kind(system, sol.sequence)
+        if kind != gait:
+            tried.append(f"{how}: converged to the {kind} gait")
+            return None
+        return GaitRecord.from_solution(gait, sol, params, f"found by {how}")
+
+    model_finder = getattr(edubot, "edubot_gait", None) if use_model_finder else None
+    if model_finder is not None:
+        try:
+            sol = model_finder(system, _model_params(system, params), gait)
+        except (EdubotOptError, ArithmeticError) as exc:
+            sol = None
+            tried.append(f"edubot_gait: {_headline(exc)}")
+        if sol is not None and sol.success:
+            rec = accept(sol, "edubot_gait")
+            if rec is not None:
+                return rec
+        elif sol is not None:
+            tried.append(f"edubot_gait: {_headline(sol.message)}")
+    for i, q in enumerate(seeds):
+        if not np.all(np.isfinite(q)):
+            continue
+        rec = accept(finder.solve(params, q), f"seed {i} {np.round(q, 4).tolist()}")
+        if rec is not None:
+            return rec
+    if gait == "suppressed" and settle_returns > 0:
+        # a stable suppressed gait attracts nearby states, while its seeds (the mirrored
+        # dominant gait, Fig. 5 states) are often outside the BVP's convergence region
+        for i, q0 in enumerate(seeds):
+            if not np.all(np.isfinite(q0)):
+                continue
+            q = finder.settle(params, q0, settle_returns)
+            if np.all(np.isfinite(q)):
+                rec = accept(finder.solve(params, q), f"seed {i} settled {settle_returns} returns")
+                if rec is not None:
+                    return rec
+    if gait == "dominant" and settle_returns > 0 and model_finder is None:
+        try:
+            q = finder.settle(params, readme_start(params), settle_returns)
+        except (EdubotOptError, ValueError) as exc:
+            q = None
+            tried.append(f"settling from the README start: {exc}")
+        if q is not None and np.all(np.isfinite(q)):
+            rec = accept(finder.solve(params, q), f"settling {settle_returns} returns")
+            if rec is not None:
+                return rec
+        elif q is not None:
+            tried.append("settling from the README start: no return (fell or stopped flying)")
+    return GaitRecord.missing(gait, params, "; ".join(tried) or "no seed")
+
+
+# ------------------------------------------------------------------ trajectories
+@dataclass
+class GaitTrajectory:
+    """A densely simulated gait with per-leg forces as a force plate would record them.
+
+    Attributes
+    ----------
+    label
+        E.g. ``'k1 = 1000 N/m'``.
+    params
+        Parameter values.
+    t, h, th
+        Time from the first touchdown (s), height (m), roll (rad), physical frame.
+    middle, front, back
+        Force of the middle leg (the ``k1`` spring, whichever physical side it
+        is on in that half-stride) and of the front and back legs (each half
+        of the ``k2`` spring's force), N.
+    plate, plate_phases
+        The force under one side of the robot as it passes a force plate: the
+        front leg in the first half-stride, the middle leg in the second, the
+        back leg in the third (then front again). ``plate_phases`` holds
+        ``(leg name, t_start, t_end)`` of each half-stride.
+    touchdown_times
+        Times of the section touchdowns (start included).
+    """
+
+    label: str
+    params: dict[str, float]
+    t: np.ndarray
+    h: np.ndarray
+    th: np.ndarray
+    middle: np.ndarray
+    front: np.ndarray
+    back: np.ndarray
+    plate: np.ndarray
+    plate_phases: list[tuple[str, float, float]]
+    touchdown_times: np.ndarray
+
+
+def gait_trajectory(solution: GaitSolution, half_strides: int = 2,
+                    params: Mapping[str, float] | None = None, max_step: float = 1e-3,
+                    label: str | None = None) -> GaitTrajectory:
+    """Simulate ``half_strides`` half-strides of a solved gait and split the leg forces.
+
+    In assignment ``A`` physical leg 1 carries ``k1`` (the middle leg) and leg 2
+    ``k2`` (front and back); in ``B`` the other way round. The force plate sits
+    under the side of physical leg 2, which carries front and back in the first
+    half-stride (assignment ``A``).
+    """
+    system = solution.system
+    params = dict(params) if params is not None else system.param_dict(solution.params)
+    opt = SimOptions(rtol=1e-10, atol=1e-12, t_max=10.0 * max(1, half_strides) + 10.0,
+                     max_step=max_step)
+    res = solution.simulate(half_strides, options=opt)
+    t = res.t - res.t[0]
+    assign = np.array([str(system.modes[m].info.get("assignment", "A")) for m in res.modes])
+    a = assign[res.mode_index]
+    F1, F2 = res.outputs["F1"], res.outputs["F2"]
+    k1_on_leg1 = a == "A"
+    middle = np.where(k1_on_leg1, F1, F2)
+    stiff = np.where(k1_on_leg1, F2, F1)
+    tds = np.array([e.time for e in res.section_events]) - res.t[0]
+    bounds = list(tds) if len(tds) and tds[0] <= 1e-12 else [0.0, *tds]
+    if bounds[-1] < t[-1]:
+        bounds.append(float(t[-1]))
+    plate = np.zeros_like(t)
+    phases: list[tuple[str, float, float]] = []
+    names = ("front", "middle", "back")
+    for j in range(len(bounds) - 1):
+        t0, t1 = bounds[j], bounds[j + 1]
+        sel = (t >= t0) & (t <= t1)
+        name = names[j % 3]
+        plate[sel] = F2[sel] * (1.0 if name == "middle" else 0.5)
+        phases.append((name, float(t0), float(t1)))
+    if label is None:
+        label = f"k1 = {params.get('k1', math.nan):g} N/m"
+    return GaitTrajectory(label, params, t, res.state("h"), res.state("th"), middle,
+                          stiff / 2, stiff / 2, plate, phases, tds)
+
+
+# ------------------------------------------------------------------ settling (pure)
+@dataclass(frozen=True)
+class Settling:
+    """Which gait a stretch of touchdowns settles to.
+
+    Attributes
+    ----------
+    label
+        A name of ``fixed_points``, ``'other'`` (no fixed point within ``tol``)
+        or ``'none'`` (the run stopped: fell, rolled over or stopped flying).
+    distances
+        For each fixed point, the largest Euclidean distance of the last
+        ``window`` touchdown states from it.
+    period
+        Smallest ``p <= max_period`` with ``|z_k - z_{k-p}| <= tol`` over the
+        window (``None``: not periodic there, or too few touchdowns).
+    reason
+        Why the label was given, in words.
+    lands_first
+        Which spring the window's touchdowns land on first, the paper's way of
+        telling gaits apart: ``'soft'`` (every touchdown, the dominant kind),
+        ``'stiff'`` (every touchdown, the suppressed kind), ``'alternating'``
+        or ``''`` (not recorded). Set by :func:`perturbation_experiment`.
+    """
+
+    label: str
+    distances: dict[str, float]
+    period: int | None
+    reason: str
+    lands_first: str = ""
+
+
+def settled_period(states: np.ndarray, tol: float, window: int = 5,
+                   max_period: int = 4) -> int | None:
+    """Smallest period ``p`` of the last ``window`` rows of ``states`` to ``tol`` (or None)."""
+    z = np.asarray(states, float)
+    for p in range(1, max_period + 1):
+        if len(z) < window + p:
+            return None
+        d = np.linalg.norm(z[-window:] - z[-window - p:len(z) - p], axis=1)
+        if np.all(np.isfinite(d)) and float(np.max(d)) <= tol:
+            return p
+    return None
+
+
+def classify_settling(touchdown_states, fixed_points: Mapping[str, Sequence[float]],
+                      tol: float = 0.1, window: int = 5, stopped: bool = False,
+                      max_period: int = 4) -> Settling:
+    """Name the gait that touchdown states (canonical chart, one row each) settle to.
+
+    Parameters
+    ----------
+    touchdown_states
+        ``(n, d)`` array of mirrored touchdown chart states ``(hd, th, thd)``.
+    fixed_points
+        Name -> fixed point (same chart). May be empty.
+    tol
+        Largest distance (Euclidean, chart units) of every state of the window
+        from a fixed point for it to count as reached.
+    window
+        Number of final touchdowns examined.
+    stopped
+        The run stopped early (fell, rolled over, stopped flying): label ``'none'``.
+
+    Returns
+    -------
+    Settling
+    """
+    z = np.asarray(touchdown_states, float)
+    if z.ndim != 2:
+        raise ValueError(f"touchdown_states must be a 2-d array (n, d), got shape {z.shape}")
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    if stopped:
+        return Settling("none", {}, None, "the run stopped before the window ended")
+    if len(z) < window or not np.all(np.isfinite(z[-window:])):
+        return Settling("none", {}, None,
+                        f"fewer than {window} finite touchdowns ({len(z)})")
+    tail = z[-window:]
+    dist = {name: float(np.max(np.linalg.norm(tail - np.asarray(q, float), axis=1)))
+            for name, q in fixed_points.items()}
+    period = settled_period(z, tol, window, max_period)
+    if dist:
+        best = min(dist, key=dist.get)
+        if dist[best] <= tol:
+            return Settling(best, dist, period,
+                            f"the last {window} touchdowns are within {dist[best]:.3g} of it")
+    what = f"period-{period} orbit" if period else "no settled orbit"
+    near = f"nearest fixed point {min(dist, key=dist.get)} at {min(dist.values()):.3g}" \
+        if dist else "no fixed points given"
+    return Settling("other", dist, period, f"{what}; {near} (tol {tol:g})")
+
+
+def canonical_chart(system: HybridSystem, params: Sequence[float], event) -> np.ndarray:
+    """Chart state of a section event's pre-event state, mirrored into the canonical frame."""
+    sec = system.require_section()
+    x = np.asarray(event.state_before, float)
+    if event.mode_before != sec.pre_mode and sec.symmetry is not None and \
+            sec.symmetry.mode_map.get(event.mode_before) == sec.pre_mode:
+        x = np.asarray(system.function("symmetry")(x, params)).ravel()
+    return np.asarray(system.function("chart")(x, params)).ravel()
+
+
+def _lands_first(springs: Sequence[str], params: Mapping[str, float]) -> str:
+    """``'soft'``, ``'stiff'`` or ``'alternating'``: the springs that touched down first."""
+    soft = "k1" if params["k1"] <= params["k2"] else "k2"
+    kinds = {"soft" if sp == soft else "stiff" for sp in springs}
+    return kinds.pop() if len(kinds) == 1 else "alternating"
+
+
+#: the gait a landing-spring kind belongs to (the paper names gaits by the leg landing first)
+_KIND_GAIT = {"soft": "dominant", "stiff": "suppressed"}
+
+
+def _kind(sgl: Settling) -> str:
+    """Gait kind of a stretch: by its landing spring, else by the fixed point it reached."""
+    if sgl.lands_first:
+        return _KIND_GAIT.get(sgl.lands_first, sgl.lands_first)
+    return sgl.label
+
+
+# ------------------------------------------------------------------ Fig. 6
+@dataclass
+class PerturbationResult:
+    """A Fig. 6 run: touchdowns, perturbations and what the system settled to.
+
+    Attributes
+    ----------
+    params, start_q, fixed_points, kicks, kick_at
+        The set-up: parameters, start chart state, the fixed points used to
+        classify, the ``(delta hd, delta thd)`` kicks and the touchdowns they hit.
+    t, x, state_names
+        Trajectory (physical frame), all segments joined.
+    touchdown_times, touchdown_states, touchdown_chart
+        Section touchdowns (1-based touchdown ``k`` is row ``k - 1``): times,
+        physical pre-event states, mirrored chart states.
+    touchdown_legs, touchdown_springs
+        Physical leg that landed first (1 or 2) and its spring (``'k1'``/``'k2'``).
+    perturbation_times
+        Times of the applied kicks.
+    segments
+        One :class:`Settling` per stretch: before the first kick, after each kick.
+    status, message
+        How the last simulation segment ended.
+    notes
+        Remarks of the set-up (e.g. where the start state came from).
+    """
+
+    params: dict[str, float]
+    start_q: np.ndarray
+    fixed_points: dict[str, np.ndarray]
+    kicks: tuple[tuple[float, float], ...]
+    kick_at: tuple[int, ...]
+    t: np.ndarray
+    x: np.ndarray
+    state_names: tuple[str, ...]
+    touchdown_times: np.ndarray
+    touchdown_states: np.ndarray
+    touchdown_chart: np.ndarray
+    touchdown_legs: list[int]
+    touchdown_springs: list[str]
+    perturbation_times: list[float]
+    segments: list[Settling]
+    status: str
+    message: str
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def classifications(self) -> list[str]:
+        """Label of each stretch (before the first kick, then after each kick)."""
+        return [s.label for s in self.segments]
+
+    @property
+    def kinds(self) -> list[str]:
+        """Gait kind of each stretch by the spring landing first: ``'dominant'`` (soft),
+        ``'suppressed'`` (stiff), ``'alternating'``; a stretch without recorded springs
+        falls back on its label."""
+        return [_kind(s) for s in self.segments]
+
+    @property
+    def distances(self) -> list[dict[str, float]]:
+        return [s.distances for s in self.segments]
+
+    def state(self, name: str) -> np.ndarray:
+        return self.x[:, self.state_names.index(name)]
+
+
+def perturbation_experiment(
+    system: HybridSystem,
+    params: Mapping[str, float],
+    start_q: Sequence[float],
+    fixed_points: Mapping[str, Sequence[float]],
+    *,
+    touchdowns: int = 60,
+    kick_at: Sequence[int] = PAPER_KICK_AT,
+    kicks: Sequence[tuple[float, float]] = PAPER_KICKS,
+    tol: float = 0.1,
+    window: int = 5,
+    max_step: float = 5e-3,
+    seconds_per_touchdown: float = 3.0,
+) -> PerturbationResult:
+    """Simulate ``touchdowns`` touchdowns with impulsive kicks at ``kick_at``.
+
+    At touchdown ``kick_at[i]`` the pre-touchdown state (physical frame) gets
+    ``hd += kicks[i][0]`` and ``thd += kicks[i][1]``; ``h`` and ``th`` are kept,
+    so the state stays on the section (its height is fixed by ``th``). The run
+    continues from there in the same mode: if the kick turns the landing leg
+    away from the ground, the flight goes on until the next touchdown. Each
+    stretch between kicks is one :func:`~edubot_opt.sim.simulate.simulate` call;
+    its last ``window`` touchdowns (mirrored) are classified by
+    :func:`classify_settling` against ``fixed_points``.
+    """
+    kick_at = tuple(int(k) for k in kick_at)
+    kicks = tuple((float(a), float(b)) for a, b in kicks)
+    if len(kick_at) != len(kicks):
+        raise ValueError(f"kick_at has {len(kick_at)} entries but kicks {len(kicks)}")
+    if list(kick_at) != sorted(kick_at) or (kick_at and not 0 < kick_at[0]) or \
+            (kick_at and kick_at[-1] >= touchdowns):
+        raise ValueError(f"kick_at = {kick_at} must increase within 1..{touchdowns - 1}")
+    sec = system.require_section()
+    p = system.param_vector(_model_params(system, params))
+    ihd, ithd = system.state_index("hd"), system.state_index("thd")
+    x = np.asarray(system.function("lift")(np.asarray(start_q, float), p)).ravel()
+    mode, t0, done = sec.pre_mode, 0.0, 0
+    ts, xs, td_t, td_x, td_q, legs, springs, kick_t = [], [], [], [], [], [], [], []
+    segments: list[Settling] = []
+    fps = {k: np.asarray(v, float) for k, v in fixed_points.items()}
+    status, message = "completed", ""
+    ends = [*kick_at, touchdowns]
+    for i, end in enumerate(ends):
+        n = end - done
+        opt = SimOptions(rtol=1e-10, atol=1e-12, t_max=seconds_per_touchdown * n,
+                         max_step=max_step)
+        r = simulate(system, x, mode, p, section_crossings=n, options=opt, t0=t0)
+        ts.append(r.t)
+        xs.append(r.x)
+        evs = [e for e in r.section_events if e.time > t0]
+        seg_q = []
+        for e in evs:
+            td_t.append(e.time)
+            td_x.append(e.state_before.copy())
+            q = canonical_chart(system, p, e)
+            td_q.append(q)
+            seg_q.append(q)
+            legs.append(int(e.info.get("leg", 0)))
+            springs.append(str(e.info.get("spring", "")))
+        done += len(evs)
+        stopped = r.status is not SimStatus.COMPLETED
+        seg_q_arr = np.array(seg_q).reshape(len(seg_q), len(sec.chart_names))
+        sgl = classify_settling(seg_q_arr, fps, tol, window, stopped=stopped)
+        if sgl.label != "none":
+            sgl = replace(sgl, lands_first=_lands_first(springs[-window:], params))
+        segments.append(sgl)
+        status, message = r.status.value, r.message
+        if stopped:
+            if r.status is SimStatus.TIME_LIMIT:
+                message = (f"no touchdown for {opt.t_max:g} s after touchdown {done} "
+                           f"(no flight phase any more; final mode {r.final_mode})")
+            for _ in ends[i + 1:]:
+                segments.append(Settling("none", {}, None, f"the run stopped earlier: {message}"))
+            break
+        if i < len(kick_at):
+            last = evs[-1]
+            x = last.state_before.copy()
+            x[ihd] += kicks[i][0]
+            x[ithd] += kicks[i][1]
+            mode, t0 = last.mode_before, last.time
+            kick_t.append(last.time)
+    nq = len(sec.chart_names)
+    return PerturbationResult(
+        dict(params), np.asarray(start_q, float).copy(), fps, kicks, kick_at,
+        np.concatenate(ts), np.vstack(xs), system.state_names, np.array(td_t),
+        np.array(td_x).reshape(len(td_x), system.nx), np.array(td_q).reshape(len(td_q), nq),
+        legs, springs, kick_t, segments, status, message)
+
+
+# ------------------------------------------------------------------ Fig. 8 / Table 1
+@dataclass
+class RollSweep:
+    """Gaits of one kind solved at increasing values of one parameter."""
+
+    param: str
+    records: list[GaitRecord]
+    stop_reason: str = ""
+
+    @property
+    def values(self) -> np.ndarray:
+        return np.array([r.params[self.param] for r in self.records])
+
+    def found(self, stable_only: bool = False) -> list[GaitRecord]:
+        return [r for r in self.records if r.found and (r.stable or not stable_only)]
+
+    def curve(self, stable_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Parameter values and largest roll (degrees) of the found (stable) gaits."""
+        recs = self.found(stable_only)
+        return (np.array([r.params[self.param] for r in recs]),
+                np.array([r.max_roll_deg for r in recs]))
+
+
+def sweep_roll(finder: GaitFinder, params: Mapping[str, float], values: Sequence[float],
+               gait: str = "dominant", param: str = "k1", start: GaitRecord | None = None,
+               max_failures: int = 2, settle_returns: int = 30) -> RollSweep:
+    """Solve the ``gait`` at each of ``values`` of ``param`` (increasing), as far as it exists.
+
+    Each value is first solved from the previous gait with its sequence (cached
+    solver), then, if that fails or gives an unstable gait, from the state the
+    simulation settles to after ``settle_returns`` returns (so a stable gait in
+    a new event sequence beyond a grazing is picked up). The sweep stops after
+    ``max_failures`` values in a row without a gait of that kind.
+    """
+    records: list[GaitRecord] = []
+    prev = start
+    fails = 0
+    reason = "all values done"
+    for v in values:
+        pv = {**params, param: float(v)}
+        rec = None
+        if prev is not None and prev.found:
+            sol = finder.solve(pv, prev.q0, sequence=prev.sequence)
+            if sol is not None and sol.success and \
+                    gait_kind(finder.system, sol.sequence) == gait:
+                rec = GaitRecord.from_solution(gait, sol, pv, "continued from the previous value")
+        if rec is None or not rec.stable:
+            q0 = prev.q0 if prev is not None and prev.found else readme_start(pv)
+            q = finder.settle(pv, q0, settle_returns)
+            if np.all(np.isfinite(q)):
+                sol = finder.solve(pv, q)
+                if sol is not None and sol.success and \
+                        gait_kind(finder.system, sol.sequence) == gait:
+                    alt = GaitRecord.from_solution(gait, sol, pv, "found after settling")
+                    if rec is None or alt.stable:
+                        rec = alt
+        if rec is None:
+            records.append(GaitRecord.missing(gait, pv, "no period-one gait of this kind"))
+            fails += 1
+            if fails >= max_failures:
+                reason = f"no {gait} gait at {max_failures} values in a row (last {v:g})"
+                break
+            continue
+        fails = 0
+        records.append(rec)
+        prev = rec
+    return RollSweep(param, records, reason)
+
+
+@dataclass(frozen=True)
+class RollTrend:
+    """Trend of the largest roll against ``k1``.
+
+    Attributes
+    ----------
+    n
+        Number of gaits used.
+    slope
+        Least-squares slope, degrees per unit of the parameter (``nan`` if ``n < 2``).
+    monotone
+        The roll never rises by more than ``tol_deg`` from one value to the next.
+    rises
+        ``(k_a, k_b, roll_a, roll_b)`` of every rise by more than ``tol_deg``.
+    k_range
+        Smallest and largest parameter value used.
+    """
+
+    n: int
+    slope: float
+    monotone: bool
+    rises: tuple[tuple[float, float, float, float], ...]
+    k_range: tuple[float, float]
+
+
+def roll_trend(values: Sequence[float], roll_deg: Sequence[float],
+               tol_deg: float = 0.05) -> RollTrend:
+    """Least-squares slope and monotonicity of ``roll_deg`` against ``values``."""
+    k = np.asarray(values, float)
+    r = np.asarray(roll_deg, float)
+    order = np.argsort(k)
+    k, r = k[order], r[order]
+    n = len(k)
+    if n == 0:
+        return RollTrend(0, math.nan, False, (), (math.nan, math.nan))
+    slope = float(np.polyfit(k, r, 1)[0]) if n >= 2 and np.ptp(k) > 0 else math.nan
+    rises = tuple((float(k[i]), float(k[i + 1]), float(r[i]), float(r[i + 1]))
+                  for i in range(n - 1) if r[i + 1] - r[i] > tol_deg)
+    return RollTrend(n, slope, not rises, rises, (float(k[0]), float(k[-1])))
+
+
+# ------------------------------------------------------------------ everything
+@dataclass
+class PaperResults:
+    """All numbers behind the figures and the claims table, for one preset.
+
+    Attributes
+    ----------
+    preset
+        Preset name (or ``'custom'``).
+    params
+        Base parameters: the preset with the paper's ``k1 = 1000``, ``k2 = 2000``.
+    quick
+        Coarse settings were used.
+    conservative
+        The conservative F -> L -> S -> R gait at the default energy.
+    gaits
+        ``'dominant'`` and ``'suppressed'`` damped gaits at the base parameters.
+    sweep
+        Dominant gaits at increasing ``k1`` (Fig. 8).
+    trajectories
+        Dense simulations of found dominant gaits, keyed by ``k1``.
+    perturbations
+        Fig. 6 runs keyed by ``k1``.
+    gaits_at
+        Gaits looked for at each perturbation ``k1``: ``{k1: {name: GaitRecord}}``.
+    branches
+        Continuation branches in ``k1`` (empty in quick mode).
+    timings
+        Seconds per stage.
+    notes
+        Remarks (skipped stages, fallbacks).
+    conservative_trajectory
+        Six half-strides of the conservative gait (Fig. 3), if it was found.
+    sweep_suppressed
+        Suppressed gaits at increasing ``k1`` up to the last perturbation ``k1``
+        (seeds for the search there).
+    perturbations_shifted
+        The Fig. 6 runs with every kick one touchdown later (the other phase of
+        the stride), keyed by ``k1``.
+    """
+
+    preset: str
+    params: dict[str, float]
+    quick: bool
+    conservative: GaitRecord
+    gaits: dict[str, GaitRecord]
+    sweep: RollSweep
+    trajectories: dict[float, GaitTrajectory]
+    perturbations: dict[float, PerturbationResult]
+    gaits_at: dict[float, dict[str, GaitRecord]]
+    branches: list = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    conservative_trajectory: GaitTrajectory | None = None
+    sweep_suppressed: RollSweep | None = None
+    perturbations_shifted: dict[float, PerturbationResult] = field(default_factory=dict)
+
+
+class _Timer:
+    def __init__(self, timings: dict[str, float], name: str) -> None:
+        self.timings, self.name = timings, name
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.timings[self.name] = self.timings.get(self.name, 0.0) + time.perf_counter() - self.t0
+        return False
+
+
+def _conservative(params: Mapping[str, float]) -> GaitRecord:
+    system = edubot_model("conservative")
+    pc = _model_params(system, params)
+    finder = GaitFinder(system)
+    sol = finder.solve(pc, CONSERVATIVE_SEED, sequence=CONSERVATIVE_WORD,
+                       energy=default_energy(pc))
+    if sol is None or not sol.success:
+        why = "no return from the seed" if sol is None else sol.message
+        return GaitRecord.missing("conservative", pc, f"{CONSERVATIVE_WORD} at E0: {why}")
+    return GaitRecord.from_solution("conservative", sol, pc,
+                                    f"{CONSERVATIVE_WORD} at E0 = {default_energy(pc):.6g} J")
+
+
+def _suppressed_seeds(dominant: GaitRecord, extra: bool) -> list[np.ndarray]:
+    """Seeds for the suppressed gait: the mirrored dominant gait (``S q*`` and ``th -> -th``),
+    and with ``extra`` two states of the Fig. 5 slice with ``th < 0``."""
+    seeds = []
+    if dominant.found:
+        hd, th, thd = dominant.q0
+        seeds += [np.array([hd, -th, -thd]), np.array([hd, -abs(th), thd])]
+    if extra:
+        seeds += [np.array([SLICE_HD, -0.05, -1.0]), np.array([SLICE_HD, -0.02, 0.5])]
+    return seeds
+
+
+def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = False,
+                    log: Callable[[str], None] | None = None) -> PaperResults:
+    """Run every analysis of this module for ``preset`` (see :class:`PaperResults`).
+
+    ``quick`` uses a coarser ``k1`` sweep (steps of 100 N/m instead of 50),
+    fewer seeds for the suppressed gait and no continuation.
+    """
+    say = log or (lambda s: None)
+    name = preset if isinstance(preset, str) else "custom"
+    params = preset_params(preset, None)
+    params.update(PAPER_K)
+    timings: dict[str, float] = {}
+    notes: list[str] = []
+    damped = edubot_model("damped")
+    finder = GaitFinder(damped)
+
+    say("conservative gait")
+    with _Timer(timings, "conservative gait"):
+        cons = _conservative(params)
+    say("dominant and suppressed gaits")
+    with _Timer(timings, "gaits at k1 = 1000"):
+        dom = find_gait(finder, params, "dominant", seeds=[DOMINANT_SEED],
+                        settle_returns=30 if quick else 40)
+        # in quick mode edubot_gait (which tries the mirrored dominant gait) is enough
+        has_finder = getattr(edubot, "edubot_gait", None) is not None
+        sseeds = [] if quick and has_finder else _suppressed_seeds(dom, extra=not quick)
+        sup = find_gait(finder, params, "suppressed", seeds=sseeds,
+                        settle_returns=0 if quick and has_finder else 30)
+    gaits = {"dominant": dom, "suppressed": sup}
+
+    say("k1 sweep")
+    with _Timer(timings, "k1 sweep"):
+        step = 100.0 if quick else 50.0
+        k2 = params["k2"]
+        values = np.arange(params["k1"] + step, k2 + 1e-9, step)
+        sweep = sweep_roll(finder, params, values, start=dom, max_failures=1 if quick else 2)
+        if dom.found:
+            sweep.records.insert(0, dom)
+        # the suppressed gait too, up to the last perturbation k1: it seeds the search there
+        upto = values[values <= max(PERTURBATION_K1) + 1e-9]
+        sweep_sup = sweep_roll(finder, params, upto, "suppressed", start=sup,
+                               max_failures=1 if quick else 2)
+        if sup.found:
+            sweep_sup.records.insert(0, sup)
+
+    say("trajectories")
+    trajectories: dict[float, GaitTrajectory] = {}
+    with _Timer(timings, "trajectories"):
+        for rec in sweep.found():
+            trajectories[rec.params["k1"]] = gait_trajectory(rec.solution, 6, rec.params)
+
+    say("perturbation runs")
+    perturbations: dict[float, PerturbationResult] = {}
+    perturbations_shifted: dict[float, PerturbationResult] = {}
+    gaits_at: dict[float, dict[str, GaitRecord]] = {}
+    with _Timer(timings, "perturbation runs"):
+        for k1 in PERTURBATION_K1:
+            pk = {**params, "k1": k1}
+            if k1 == params["k1"]:
+                found = dict(gaits)
+            else:
+                near = sorted(sweep.found(), key=lambda r: abs(r.params["k1"] - k1))
+                dseeds = [r.q0 for r in near[:2]] + [np.asarray(DOMINANT_SEED)]
+                # edubot_gait's seeds sit at the preset's gaits; away from them it mostly
+                # fails slowly (~15 s per gait), so quick mode relies on the sweep's seeds
+                d = find_gait(finder, pk, "dominant", seeds=dseeds,
+                              settle_returns=30 if quick else 40, use_model_finder=not quick)
+                near_s = sorted(sweep_sup.found(), key=lambda r: abs(r.params["k1"] - k1))
+                sseeds_k = [r.q0 for r in near_s[:2]] + _suppressed_seeds(d, True)
+                s = find_gait(finder, pk, "suppressed", seeds=sseeds_k,
+                              settle_returns=30, use_model_finder=not quick)
+                found = {"dominant": d, "suppressed": s}
+            gaits_at[k1] = found
+            fps = {n: r.q0 for n, r in found.items() if r.found}
+            pnotes = []
+            if found["dominant"].found:
+                start = found["dominant"].q0
+                pnotes.append(f"start: the dominant gait at k1 = {k1:g}")
+            elif dom.found:
+                start = dom.q0
+                pnotes.append(f"start: the dominant gait of k1 = {params['k1']:g} (no dominant "
+                              f"period-one gait found at k1 = {k1:g})")
+            else:
+                start = readme_start(pk)
+                pnotes.append("start: the README start touchdown (no dominant gait found)")
+            run = perturbation_experiment(damped, pk, start, fps)
+            run.notes.extend(pnotes)
+            perturbations[k1] = run
+            # the paper does not say on which tripod its 20th touchdown fell: the same
+            # kicks one touchdown later hit the other phase of the stride
+            shifted = perturbation_experiment(damped, pk, start, fps,
+                                              kick_at=tuple(k + 1 for k in PAPER_KICK_AT),
+                                              touchdowns=61)
+            shifted.notes.extend(pnotes)
+            perturbations_shifted[k1] = shifted
+
+    conservative_trajectory = None
+    if cons.found:
+        with _Timer(timings, "trajectories"):
+            conservative_trajectory = gait_trajectory(
+                cons.solution, 6, cons.params, label="conservative gait (at E0, unstable)")
+
+    branches = []
+    if not quick and dom.found:
+        say("continuation in k1")
+        from edubot_opt.continuation.engine import continue_gait
+
+        with _Timer(timings, "continuation"):
+            for to in (params["k2"], 0.5 * params["k1"]):
+                try:
+                    br = continue_gait(dom.solution, "k1", to=to)
+                except (EdubotOptError, ArithmeticError) as exc:
+                    notes.append(f"continuation towards k1 = {to:g} failed: {exc}")
+                    continue
+                br.label = "up" if to > params["k1"] else "down"
+                branches.append(br)
+                sps = ", ".join(f"{sp.type} at k1 = {sp.param:.6g}"
+                                for sp in br.special_points if sp.type != "end")
+                notes.append(f"continuation {br.label} from k1 = {params['k1']:g}: "
+                             f"{br.status} ({len(br.points)} points; {br.message}); "
+                             f"special points: {sps or 'none'}")
+    return PaperResults(name, params, quick, cons, gaits, sweep, trajectories, perturbations,
+                        gaits_at, branches, timings, notes, conservative_trajectory, sweep_sup,
+                        perturbations_shifted)
+
+
+# ------------------------------------------------------------------ claims
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper checked against computed results.
+
+    Attributes
+    ----------
+    key
+        Short identifier (``'i'`` ... ``'v'``).
+    statement
+        The claim in words.
+    verdict
+        ``'holds'``, ``'fails'`` or ``'undetermined'``.
+    evidence
+        The numbers behind the verdict.
+    """
+
+    key: str
+    statement: str
+    verdict: str
+    evidence: str
+
+
+def _claim_conservative(rec: GaitRecord) -> Claim:
+    s = "the conservative F->L->S->R period-one gait is unstable"
+    if not rec.found:
+        return Claim("i", s, "undetermined", f"gait not found: {rec.message}")
+    m = rec.multipliers
+    prod = complex(np.prod(m)) if len(m) else complex("nan")
+    ev = (f"spectral radius {rec.spectral_radius:.6g}; multipliers "
+          f"{', '.join(_fmt_complex(v) for v in m)} (product {abs(prod):.6g}, area "
+          f"preserving: 1); touchdown (hd, th, thd) = "
+          f"({', '.join(f'{v:.5g}' for v in rec.q0)})")
+    if rec.spectral_radius > 1 + 1e-6:
+        return Claim("i", s, "holds", ev)
+    if rec.spectral_radius < 1 - 1e-6:
+        return Claim("i", s, "fails", ev)
+    return Claim("i", s, "undetermined", ev + " (neutral to 1e-6)")
+
+
+def _claim_two_gaits(gaits: Mapping[str, GaitRecord], params: Mapping[str, float]) -> Claim:
+    s = (f"the damped model has a dominant and a suppressed stable gait at "
+         f"k1 = {params['k1']:g}, k2 = {params['k2']:g}")
+    parts = [gaits[n].describe() if n in gaits else f"{n}: not looked for" for n in GAITS]
+    ev = "; ".join(parts)
+    recs = [gaits.get(n) for n in GAITS]
+    if any(r is not None and r.found and not r.stable for r in recs):
+        return Claim("ii", s, "fails", ev)
+    if all(r is not None and r.found and r.stable for r in recs):
+        return Claim("ii", s, "holds", ev)
+    return Claim("ii", s, "undetermined", ev + " (not found is not proof of absence)")
+
+
+def _claim_tilt(gaits: Mapping[str, GaitRecord], sweep: RollSweep | None) -> Claim:
+    s = f"the tilt stays under {TILT_LIMIT_DEG:g} degrees (max |th| over the gait)"
+    recs = [r for r in gaits.values() if r.found and r.stable]
+    if not recs:
+        return Claim("iii", s, "undetermined", "no stable gait found at the base parameters")
+    worst = max(r.max_roll_deg for r in recs)
+    ev = ", ".join(f"{r.name} {r.max_roll_deg:.4g} deg" for r in recs)
+    others = [r for r in gaits.values() if r.found and not r.stable]
+    if others:
+        ev += " (not counted, unstable: " + ", ".join(
+            f"{r.name} {r.max_roll_deg:.4g} deg" for r in others) + ")"
+    if sweep is not None and sweep.found(True):
+        k, roll = sweep.curve(True)
+        i = int(np.argmax(roll))
+        ev += f"; over the k1 sweep at most {roll[i]:.4g} deg (k1 = {k[i]:g})"
+    return Claim("iii", s, "holds" if worst < TILT_LIMIT_DEG else "fails", ev)
+
+
+def _claim_trend(sweep: RollSweep, k2: float) -> Claim:
+    s = "the maximum roll decreases as k1 -> k2"
+    k, roll = sweep.curve(stable_only=True)
+    tr = roll_trend(k, roll)
+    if tr.n < 3:
+        return Claim("iv", s, "undetermined",
+                     f"only {tr.n} stable dominant gait(s) in the sweep ({sweep.stop_reason})")
+    pts = ", ".join(f"{a:g}: {b:.3g}" for a, b in zip(k, roll, strict=True))
+    ev = (f"least-squares slope {100 * tr.slope:.3g} deg per 100 N/m over k1 = "
+          f"{tr.k_range[0]:g}..{tr.k_range[1]:g} ({tr.n} stable gaits; k2 = {k2:g}; "
+          f"sweep: {sweep.stop_reason}); max roll [deg] by k1: {pts}")
+    if tr.slope >= 0:
+        return Claim("iv", s, "fails", ev)
+    if tr.monotone:
+        return Claim("iv", s, "holds", ev)
+    rises = "; ".join(f"rises {ra:.3g} -> {rb:.3g} deg from k1 = {ka:g} to {kb:g}"
+                      for ka, kb, ra, rb in tr.rises)
+    return Claim("iv", s, "undetermined", f"overall slope negative but not monotone ({rises}); "
+                 + ev)
+
+
+def _run_text(k1: float, run: PerturbationResult) -> str:
+    segs = []
+    for j, sgl in enumerate(run.segments):
+        where = "before the kicks" if j == 0 else f"after kick {j}"
+        per = f", period {sgl.period}" if sgl.period else ""
+        dist = ", ".join(f"d({n}) = {d:.3g}" for n, d in sgl.distances.items())
+        lands = f", {sgl.lands_first} leg first" if sgl.lands_first else ""
+        segs.append(f"{where}: {sgl.label}{per}{lands}{' (' + dist + ')' if dist else ''}")
+    fps = ", ".join(run.fixed_points) or "none found"
+    tail = f"; run {run.status}" + (f" ({run.message})" if run.status != "completed" else "")
+    return f"k1 = {k1:g} [fixed points: {fps}]: " + "; ".join(segs) + tail
+
+
+def _perturbation_parts(a: PerturbationResult, b: PerturbationResult) -> tuple[str, str]:
+    """Verdicts of the rejection run ``a`` and the switching run ``b``.
+
+    Gaits are told apart as the paper does, by the spring that lands first
+    (:attr:`PerturbationResult.kinds`): a stretch on another soft-first orbit
+    than the start counts as the same (dominant) gait.
+    """
+    # part A: every stretch after a kick settles to the gait kind it started on
+    ka = a.kinds
+    if a.classifications[0] in a.fixed_points and ka[0] in GAITS:
+        part_a = "holds" if all(k == ka[0] for k in ka[1:]) else "fails"
+    else:
+        part_a = "undetermined"
+    # part B: both gait kinds among the stretches, and at least one change
+    kb = b.kinds
+    named = [k for k in kb if k in GAITS]
+    if len(set(named)) >= 2 and any(kb[j] != kb[j - 1] for j in range(1, len(kb))):
+        part_b = "holds"
+    elif not b.fixed_points and not any(s.lands_first for s in b.segments):
+        part_b = "undetermined"
+    else:
+        part_b = "fails"
+    return part_a, part_b
+
+
+def _combine(part_a: str, part_b: str) -> str:
+    if part_a == part_b == "holds":
+        return "holds"
+    return "fails" if "fails" in (part_a, part_b) else "undetermined"
+
+
+def _claim_perturbations(runs: Mapping[float, PerturbationResult],
+                         shifted: Mapping[float, PerturbationResult] | None = None) -> Claim:
+    k_rej, k_sw = PERTURBATION_K1
+    s = (f"at k1 = {k_rej:g} the Fig. 6 perturbations are rejected (same gait again); at "
+         f"k1 = {k_sw:g} they switch the system between the dominant and suppressed gaits")
+    if k_rej not in runs or k_sw not in runs:
+        return Claim("v", s, "undetermined", "the perturbation runs are missing")
+    a, b = runs[k_rej], runs[k_sw]
+    part_a, part_b = _perturbation_parts(a, b)
+    verdict = _combine(part_a, part_b)
+    ev = (f"kicks at touchdowns {', '.join(map(str, a.kick_at))}: rejection at {k_rej:g}: "
+          f"{part_a}; switching at {k_sw:g}: {part_b}. " + _run_text(k_rej, a) + " | "
+          + _run_text(k_sw, b))
+    if shifted and k_rej in shifted and k_sw in shifted:
+        sa, sb = shifted[k_rej], shifted[k_sw]
+        pa, pb = _perturbation_parts(sa, sb)
+        other = _combine(pa, pb)
+        same = "the same verdict" if other == verdict else f"a different verdict ({other})"
+        ev += (f" || other stride phase (kicks at touchdowns {', '.join(map(str, sa.kick_at))})"
+               f" gives {same}: rejection {pa}, switching {pb}. " + _run_text(k_rej, sa)
+               + " | " + _run_text(k_sw, sb))
+    return Claim("v", s, verdict, ev)
+
+
+def evaluate_claims(results: PaperResults) -> list[Claim]:
+    """The claims table, computed from ``results`` (never typed in).
+
+    Verdict rules: (i) spectral radius above / below 1 (by 1e-6); (ii) both
+    gaits found and stable holds, either found unstable fails, not found is
+    undetermined; (iii) every *stable* gait found at the base parameters under
+    the limit (unstable gaits are listed, not counted: they are not observed);
+    (iv) holds when the largest roll of the stable dominant gaits of the sweep
+    never rises (0.05 deg slack) and its least-squares slope is negative, fails
+    when the slope is not negative, undetermined when mixed or fewer than three
+    gaits; (v) holds when every stretch after a kick at the first ``k1`` settles
+    to the gait kind it started on and the stretches at the second ``k1`` include
+    both kinds (kinds by the spring landing first, as the paper tells its gaits
+    apart; exact fixed points in the evidence), for the paper's kick touchdowns (the evidence
+    adds the runs with the kicks one touchdown later, the other stride phase).
+    """
+    return [
+        _claim_conservative(results.conservative),
+        _claim_two_gaits(results.gaits, results.params),
+        _claim_tilt(results.gaits, results.sweep),
+        _claim_trend(results.sweep, results.params["k2"]),
+        _claim_perturbations(results.perturbations, results.perturbations_shifted),
+    ]

@@ -1,0 +1,482 @@
+"""Event-driven simulation of a :class:`~edubot_opt.model.hybrid.HybridSystem`.
+
+Each mode is integrated with :func:`scipy.integrate.solve_ivp` (DOP853 by
+default) on a CasADi-generated right-hand side evaluated through
+:class:`~edubot_opt.sim.fast.FastFunction`. The guards of the current mode are the
+solver's terminal events (brentq on the dense output, so the event state lies
+on its guard to rounding); at an event the reset is applied, the mode switched,
+and guards that are zero in the new mode with the right rate fire at the same
+instant (simultaneous touchdowns); each transition fires at most once per
+instant, so a self-transition with the identity reset does not fire again.
+Physical outcomes are statuses, not exceptions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from edubot_opt.core.errors import ModelError, StateError
+from edubot_opt.core.options import check_choice, check_range
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.sim.fast import FastFunction
+
+__all__ = ["SimOptions", "SimStatus", "Event", "SimulationResult", "simulate"]
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Options of :func:`simulate`.
+
+    Attributes
+    ----------
+    rtol, atol
+        Tolerances of the ODE solver (per mode segment).
+    method
+        ``solve_ivp`` method: ``'DOP853'``, ``'RK45'`` or ``'Radau'``.
+    max_step
+        Largest integrator step (s); smaller values give denser trajectories.
+    t_max
+        Simulated-time limit (s).
+    max_events
+        Largest number of events before stopping with ``MAX_EVENTS``.
+    zeno_events, zeno_window
+        Stop with ``ZENO`` when ``zeno_events`` events happen within ``zeno_window`` s.
+    guard_tol
+        A guard with ``|g| <= guard_tol`` at the start of a segment and a rate in
+        its direction fires at once (simultaneous events).
+    """
+
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    method: str = "DOP853"
+    max_step: float = math.inf
+    t_max: float = 10.0
+    max_events: int = 100_000
+    zeno_events: int = 12
+    zeno_window: float = 1e-6
+    guard_tol: float = 1e-11
+
+    def __post_init__(self) -> None:
+        o = "SimOptions"
+        check_range(o, "rtol", self.rtol, 1e-15, 1e-2)
+        check_range(o, "atol", self.atol, 1e-18, 1e-2)
+        check_choice(o, "method", self.method, ("DOP853", "RK45", "Radau", "LSODA"))
+        check_range(o, "max_step", self.max_step, 0.0, lower_strict=True)
+        check_range(o, "t_max", self.t_max, 0.0, 1e9, lower_strict=True)
+        check_range(o, "max_events", self.max_events, 1, integer=True)
+        check_range(o, "zeno_events", self.zeno_events, 2, integer=True)
+        check_range(o, "zeno_window", self.zeno_window, 0.0, lower_strict=True)
+        check_range(o, "guard_tol", self.guard_tol, 0.0, 1e-3)
+
+
+class SimStatus(str, Enum):
+    """Why a simulation stopped."""
+
+    COMPLETED = "completed"  #: the requested number of section crossings was reached
+    TIME_LIMIT = "time_limit"  #: ``t_max`` was reached first
+    TERMINAL = "terminal"  #: a terminal condition of the model (e.g. roll-over)
+    ZENO = "zeno"  #: too many events in too little time
+    MAX_EVENTS = "max_events"  #: the event budget ran out
+    FAILED = "failed"  #: the ODE solver failed
+
+
+@dataclass(frozen=True)
+class Event:
+    """One fired transition (or terminal condition) of a simulation."""
+
+    name: str
+    time: float
+    mode_before: str
+    mode_after: str | None
+    state_before: np.ndarray
+    state_after: np.ndarray
+    info: Mapping[str, object]
+    section: bool = False
+    terminal: bool = False
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "time": self.time,
+            "mode_before": self.mode_before,
+            "mode_after": self.mode_after,
+            "state_before": self.state_before.tolist(),
+            "state_after": self.state_after.tolist(),
+            "info": dict(self.info),
+            "section": self.section,
+        }
+
+
+@dataclass
+class SimulationResult:
+    """Trajectory, events and status of one simulation.
+
+    Attributes
+    ----------
+    status, message
+        Why it stopped, in words.
+    t, x, mode_index
+        Trajectory samples (``x`` has one row per sample); ``modes[mode_index[i]]``
+        is the mode of sample ``i``. Event instants appear twice (before and after).
+    modes
+        Mode names indexed by ``mode_index``.
+    outputs
+        Model outputs (e.g. leg forces, energy) along the trajectory.
+    events
+        Every fired event in order; ``section_events`` are those on the section.
+    terminal
+        Name of the terminal condition, if one stopped the run.
+    """
+
+    system: HybridSystem
+    params: np.ndarray
+    status: SimStatus
+    message: str
+    t: np.ndarray
+    x: np.ndarray
+    mode_index: np.ndarray
+    modes: list[str]
+    outputs: dict[str, np.ndarray]
+    events: list[Event]
+    terminal: str | None = None
+    final_mode: str = ""
+    state_names: tuple[str, ...] = field(default=())
+
+    @property
+    def ok(self) -> bool:
+        return self.status is SimStatus.COMPLETED
+
+    @property
+    def section_events(self) -> list[Event]:
+        return [e for e in self.events if e.section]
+
+    @property
+    def section_states(self) -> np.ndarray:
+        """Pre-event states at the section crossings, one row each."""
+        ev = self.section_events
+        return np.array([e.state_before for e in ev]).reshape(len(ev), self.system.nx)
+
+    @property
+    def final_state(self) -> np.ndarray:
+        return self.x[-1].copy()
+
+    def events_between(self, t0: float, t1: float) -> list[Event]:
+        """Events with ``t0 <= time < t1`` (e.g. one half-stride)."""
+        return [e for e in self.events if t0 <= e.time < t1]
+
+    def state(self, name: str) -> np.ndarray:
+        """Samples of one named state."""
+        return self.x[:, self.system.state_index(name)]
+
+
+class _Compiled:
+    """Per-(system, mode) fast evaluators, cached on the system."""
+
+    def __init__(self, system: HybridSystem, mode: str) -> None:
+        self.rhs = FastFunction(system.function("rhs", mode))
+        self.guards = FastFunction(system.function("guards", mode))
+        self.rates = FastFunction(system.function("guard_rates", mode))
+        self.transitions = system.transitions_from(mode)
+        self.terminals = system.terminals
+        self.outputs = system.function("outputs", mode)
+        # per-sample evaluation through buffers: a mapped CasADi call per segment
+        # (DM conversion, Function.map) cost more than the integration of short segments
+        self.outputs_fast = FastFunction(self.outputs) if self.outputs.nnz_out(0) else None
+        self.resets = {
+            t.name: FastFunction(system.function("reset", mode, t.name)) for t in self.transitions
+        }
+        self.directions = [t.direction for t in self.transitions] + [
+            t.direction for t in self.terminals
+        ]
+
+
+def compiled(system: HybridSystem, mode: str) -> _Compiled:
+    """Cached fast evaluators of ``mode`` (shared by simulations of the same system)."""
+    key = ("_compiled", mode)
+    if key not in system._cache:
+        system._cache[key] = _Compiled(system, mode)
+    return system._cache[key]  # type: ignore[return-value]
+
+
+def _event_functions(
+    c: _Compiled, t_start: float, masked: frozenset[int], waiting: frozenset[int] = frozenset()
+) -> list[Callable]:
+    """Terminal event functions of mode ``c``.
+
+    Guards in ``masked`` have just fired and still sit on zero, moving in their
+    direction (e.g. a self-transition with the identity reset). At ``t_start``
+    they report a value strictly on the side they move to, so the solver does
+    not detect the same crossing again at the start of the segment.
+    """
+    fns = []
+    evaluate = c.guards.unary()
+    cache: list = [None, None, None]  # t, y, guard values
+
+    def guards(t, y):
+        # the solver asks every event function at the same (t, y) after each step
+        if y is cache[1] and t == cache[0]:
+            return cache[2]
+        cache[0], cache[1], cache[2] = t, y, evaluate(y).copy()
+        return cache[2]
+
+    for i, d in enumerate(c.directions):
+
+        def ev(t, y, i=i, d=d, skip=i in masked, wait=i in waiting):
+            g = guards(t, y)[i]
+            if t == t_start:
+                if skip:
+                    return d * max(abs(g), np.finfo(float).tiny)
+                if wait:  # on zero, not yet crossed: keep brentq off t_start
+                    return -d * max(abs(g), np.finfo(float).tiny)
+            return g
+
+        ev.terminal = True
+        ev.direction = d
+        fns.append(ev)
+    return fns
+
+
+def simulate(
+    system: HybridSystem,
+    x0: Sequence[float],
+    mode: str,
+    params: Sequence[float] | Mapping[str, float],
+    *,
+    section_crossings: int | None = None,
+    options: SimOptions | None = None,
+    t0: float = 0.0,
+    progress: Callable[[int], None] | None = None,
+) -> SimulationResult:
+    """Simulate ``system`` from ``(x0, mode)``.
+
+    Parameters
+    ----------
+    system
+        The hybrid system.
+    x0
+        Initial continuous state.
+    mode
+        Initial mode. Guards that are zero at ``x0`` with a rate in their
+        direction fire at once (so a state lifted onto the section starts with
+        its section event, recorded at ``t0`` but not counted).
+    params
+        Parameter vector, or a mapping of names (validated, defaults fill the rest).
+    section_crossings
+        Stop with ``COMPLETED`` after this many section crossings after ``t0``;
+        ``None`` runs until ``t_max`` (status ``TIME_LIMIT``, which is then the
+        expected outcome).
+    options
+        :class:`SimOptions`.
+    progress
+        Called with the number of section crossings so far, after each one.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    opt = options or SimOptions()
+    p = system.param_vector(params) if isinstance(params, Mapping) else np.asarray(params, float)
+    if p.shape != (system.np,):
+        raise ModelError(f"expected {system.np} parameters, got shape {p.shape}")
+    x = np.asarray(x0, dtype=float).copy()
+    if x.shape != (system.nx,) or not np.all(np.isfinite(x)):
+        raise StateError(
+            f"initial state must be {system.nx} finite numbers {system.state_names}, got {x0!r}"
+        )
+    system.modes  # noqa: B018 - mode validity is checked by compiled()
+    if mode not in system.modes:
+        raise ModelError(f"unknown mode {mode!r}; modes are {list(system.modes)}")
+    if section_crossings is not None and section_crossings < 0:
+        raise StateError(f"section_crossings must be >= 0, got {section_crossings}")
+    section = system.section.transitions if system.section else frozenset()
+
+    modes: list[str] = []
+    ts: list[np.ndarray] = []
+    xs: list[np.ndarray] = []
+    mis: list[np.ndarray] = []
+    outs: list[np.ndarray] = []
+    events: list[Event] = []
+    t = float(t0)
+    n_cross = 0
+    status, message, terminal = None, "", None
+
+    def mode_id(m: str) -> int:
+        if m not in modes:
+            modes.append(m)
+        return modes.index(m)
+
+    def record(tt, xx, m):
+        c = compiled(system, m)
+        ts.append(tt)
+        xs.append(xx)
+        mis.append(np.full(len(tt), mode_id(m)))
+        if c.outputs_fast is not None:
+            c.outputs_fast.set(1, p)
+            out = c.outputs_fast.unary()
+            y = np.empty((len(tt), c.outputs_fast.f.nnz_out(0)))
+            for i, row in enumerate(xx):
+                y[i] = out(row)
+        else:
+            y = np.zeros((len(tt), 0))
+        outs.append(y)
+
+    def fire(c: _Compiled, k: int, m: str, xm: np.ndarray, tt: float):
+        """Apply event k of compiled mode c; return (new_mode, new_state, Event)."""
+        nonlocal n_cross
+        if k >= len(c.transitions):
+            term = c.terminals[k - len(c.transitions)]
+            return None, xm, Event(term.name, tt, m, None, xm.copy(), xm.copy(), {}, False, True)
+        tr = c.transitions[k]
+        xp = c.resets[tr.name](xm, p).copy()
+        is_sec = (m, tr.name) in section
+        ev = Event(tr.name, tt, m, tr.target, xm.copy(), xp.copy(), tr.info, is_sec)
+        return tr.target, xp, ev
+
+    def after_event(ev: Event) -> str | None:
+        """Book-keeping after an event; returns a stop status or None."""
+        nonlocal n_cross, status, message, terminal
+        events.append(ev)
+        if ev.terminal:
+            status, terminal = SimStatus.TERMINAL, ev.name
+            term = next(tm for tm in system.terminals if tm.name == ev.name)
+            message = f"{term.message} at t = {ev.time:.6g} s"
+            return status
+        if ev.section and ev.time > t0:
+            n_cross += 1
+            if progress is not None:
+                progress(n_cross)
+        if len(events) >= opt.max_events:
+            status, message = SimStatus.MAX_EVENTS, f"event budget of {opt.max_events} used up"
+            return status
+        if len(events) >= opt.zeno_events:
+            span = ev.time - events[-opt.zeno_events].time
+            if span <= opt.zeno_window:
+                status = SimStatus.ZENO
+                message = (
+                    f"Zeno behaviour: {opt.zeno_events} events within {span:.3g} s "
+                    f"(<= {opt.zeno_window:g} s) ending with {ev.name} at t = {ev.time:.6g} s"
+                )
+                return status
+        if section_crossings is not None and n_cross >= section_crossings:
+            status = SimStatus.COMPLETED
+            message = f"{n_cross} section crossings"
+            return status
+        return None
+
+    def hot_guards(c: _Compiled, xx: np.ndarray) -> list[int]:
+        """Indices of guards that are zero at ``xx`` with a rate in their direction."""
+        g = c.guards(xx, p)
+        if not len(g):
+            return []
+        r = c.rates(xx, p)
+        tol = opt.guard_tol * max(1.0, np.max(np.abs(xx)))
+        return [k for k, d in enumerate(c.directions) if abs(g[k]) <= tol and d * r[k] > 0]
+
+    def settle(m: str, xx: np.ndarray, tt: float, fired: set[tuple[str, str]]):
+        """Fire guards that are zero with the right rate at the current instant.
+
+        ``fired`` holds the ``(mode, transition)`` pairs already fired at this
+        instant; each fires at most once per instant (a self-transition with the
+        identity reset leaves its guard on zero).
+        """
+        for _ in range(opt.zeno_events + 1):
+            c = compiled(system, m)
+            n_tr = len(c.transitions)
+            hot = [
+                k for k in hot_guards(c, xx)
+                if k >= n_tr or (m, c.transitions[k].name) not in fired
+            ]
+            if not hot:
+                return m, xx, None
+            if hot[0] < n_tr:
+                fired.add((m, c.transitions[hot[0]].name))
+            new_m, new_x, ev = fire(c, hot[0], m, xx, tt)
+            st = after_event(ev)
+            if st is not None:
+                return m if new_m is None else new_m, new_x, st
+            m, xx = new_m, new_x
+        return m, xx, SimStatus.ZENO
+
+    m = mode
+    m, x, st = settle(m, x, t, set())
+    if st is SimStatus.ZENO and status is None:
+        status, message = SimStatus.ZENO, f"events keep firing at t = {t:.6g} s"
+    while status is None:
+        c = compiled(system, m)
+        c.rhs.set(1, p)
+        c.guards.set(1, p)
+        masked = frozenset(hot_guards(c, x))  # fired at this instant and still on zero
+        g0 = c.guards(x, p)
+        tol0 = opt.guard_tol * max(1.0, np.max(np.abs(x)))
+        waiting = frozenset(k for k in range(len(g0)) if abs(g0[k]) <= tol0) - masked
+
+        rhs = c.rhs.unary()
+
+        def fun(tt, y, rhs=rhs):
+            return rhs(y).copy()
+
+        try:
+            sol = solve_ivp(
+                fun,
+                (t, t0 + opt.t_max),
+                x,
+                method=opt.method,
+                rtol=opt.rtol,
+                atol=opt.atol,
+                max_step=opt.max_step,
+                events=_event_functions(c, t, masked, waiting),
+            )
+        except (ValueError, ArithmeticError) as exc:  # solver blew up numerically
+            status, message = SimStatus.FAILED, f"integration failed in mode {m}: {exc}"
+            break
+        record(sol.t, sol.y.T, m)
+        if sol.status == -1:
+            status, message = SimStatus.FAILED, f"integration failed in mode {m}: {sol.message}"
+            break
+        if sol.status == 0:
+            status = SimStatus.TIME_LIMIT
+            message = f"time limit t_max = {opt.t_max:g} s reached in mode {m}"
+            break
+        # earliest fired event (ties: definition order)
+        fired = [(te[0], k) for k, te in enumerate(sol.t_events) if len(te)]
+        te, k = min(fired)
+        xm = sol.y_events[k][0].copy()
+        t = float(te)
+        new_m, x, ev = fire(c, k, m, xm, t)
+        if after_event(ev) is not None:
+            if new_m is not None:
+                m = new_m
+            break
+        fired_now = {(m, c.transitions[k].name)}
+        m = new_m
+        record(np.array([t]), x[None, :], m)
+        m, x, st = settle(m, x, t, fired_now)
+        if st is not None:
+            if st is SimStatus.ZENO and status is None:
+                status, message = st, f"events keep firing at t = {t:.6g} s"
+            break
+
+    if not ts:
+        record(np.array([t]), x[None, :], m)
+    outputs_all = np.vstack(outs) if outs else np.zeros((0, 0))
+    return SimulationResult(
+        system=system,
+        params=p,
+        status=status,
+        message=message,
+        t=np.concatenate(ts),
+        x=np.vstack(xs),
+        mode_index=np.concatenate(mis),
+        modes=modes,
+        outputs={n: outputs_all[:, i] for i, n in enumerate(system.output_names)},
+        events=events,
+        terminal=terminal,
+        final_mode=m,
+        state_names=system.state_names,
+    )

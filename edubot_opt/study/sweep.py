@@ -1,0 +1,1661 @@
+"""Parameter sweeps: a gait solved at every point of a grid of model parameters.
+
+:func:`run_sweep` answers "where in ``(a, b)`` does this gait exist, and where is
+it stable?" for any model whose workers can rebuild it (``system.info['family']``
+with a factory registered by :func:`~edubot_opt.io.persistence.register_model_factory`).
+Each grid point gets the gait's touchdown state, its multipliers, admissibility,
+spectral radius, orbit maxima (``max |state|``, the largest roll with
+``roll_state``) and a status with its reason (:class:`Status`).
+
+How the grid is explored
+------------------------
+Gaits are found along their connected regions, in *fronts*:
+
+* the start point (the grid point nearest the base parameters, and any
+  ``starts``) is solved from scratch by the problem's :class:`GaitSpec`
+  (a named gait finder such as ``edubot_gait``, or a section state);
+* every later point is warm-started from the decision vector of an already
+  converged neighbour (one grid step along one axis), with the neighbour's
+  cached :class:`~edubot_opt.orbit.solve.GaitSolver`; if Newton does not converge
+  in one grid step, the neighbour's parameters are walked to the point's in
+  ``substeps`` natural-parameter steps; if that fails too, the BVP is re-posed
+  in the event words the gait may have changed to (simulated from the nearest
+  section state, or the old word with the offending events reordered, as at a
+  sequence change of a continuation), and the next neighbour is tried;
+* a point belongs to front ``k + 1`` when its nearest converged neighbours are
+  of front ``k``; only those seed it, in order of their flat grid index. The
+  seeds therefore never depend on which worker finished first: every backend
+  and every worker count give the same numbers, and a resumed sweep continues
+  exactly as the uninterrupted one would have;
+* a point that was only tried from scratch (a start or restart point) and
+  failed stays open to seeds from converged neighbours: the named seed's
+  failure is not the last word where a region reaches the point;
+* when no front is left and nothing has converged yet (the start failed), the
+  points of a coarse lattice (every ``restart_stride``-th index along each
+  axis) are solved from scratch; with ``islands`` this is done whenever the
+  found regions are exhausted, which finds regions not connected to the first.
+  Points still unreached at the end are recorded as ``no_gait`` with that reason.
+
+All points of a front are independent, so a front is dispatched in parallel:
+in-process (``serial``), to a local process pool (``processes``, the default,
+one process per core) or to a Dask distributed cluster (``dask``,
+``dask.distributed.Client(address)``). Tasks carry only parameter vectors and
+seeds (decision vectors, event words, shooting nodes); a worker rebuilds the
+model from its description once and caches one solver per event word and mesh.
+
+Output
+------
+The result is an :class:`xarray.Dataset` (dimensions: the swept parameters),
+saved as netCDF3 (``engine='scipy'``, no binary dependency) and written
+atomically at checkpoints and at the end. A sweep writing to an existing file
+skips every point the file already holds (and refuses a file of another
+model, gait, grid or settings), so an interrupted sweep resumes where it
+stopped and recomputes nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib
+import inspect
+import io
+import json
+import math
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from enum import IntEnum
+from pathlib import Path
+
+import numpy as np
+
+from edubot_opt.core.errors import (
+    GaitNotFoundError,
+    ModelError,
+    NoReturnError,
+    OptionError,
+    ParameterError,
+    PersistenceError,
+)
+from edubot_opt.core.files import write_atomic
+from edubot_opt.core.options import check_choice, check_range
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.model.presets import get_preset
+from edubot_opt.orbit.solve import GaitSolution, SolveOptions
+from edubot_opt.orbit.transcription import TranscriptionOptions
+
+__all__ = [
+    "Status", "GridAxis", "Tie", "GaitSpec", "SweepProblem", "SweepOptions", "SweepProgress",
+    "PointOutcome", "SweepResult", "SweepMismatchError", "run_sweep", "load_sweep",
+    "save_sweep", "parse_grid", "parse_tie", "SCHEMA", "SCHEMA_VERSION",
+]
+
+SCHEMA = "edubot_opt.study.sweep"
+SCHEMA_VERSION = 1
+#: longest reason stored per point (netCDF3 stores strings as fixed-width characters)
+MESSAGE_CHARS = 600
+#: ``seed_from`` of points solved from scratch / never seeded
+SEED_SCRATCH, SEED_NONE = -1, -2
+
+
+class Status(IntEnum):
+    """Outcome of one grid point (stored as an integer, ``status`` in the dataset)."""
+
+    #: not computed yet (an interrupted or limited sweep)
+    PENDING = 0
+    #: converged and admissible: the gait exists here
+    CONVERGED = 1
+    #: a BVP solution was found but the orbit is inadmissible (the reason says why)
+    INADMISSIBLE = 2
+    #: no attempt converged, or no converged region reaches the point
+    NO_GAIT = 3
+    #: the solver raised an error (numerical; the reason names it)
+    FAILED = 4
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+class SweepMismatchError(PersistenceError):
+    """An existing sweep file belongs to another model, gait, grid or settings."""
+
+
+# ====================================================================== grid
+@dataclass(frozen=True)
+class GridAxis:
+    """One swept parameter and its values.
+
+    Attributes
+    ----------
+    name
+        A model parameter (or ``'energy'`` for a BVP posed at fixed energy).
+    values
+        Strictly monotonic, finite values.
+    """
+
+    name: str
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or self.name != self.name.strip():
+            raise OptionError(f"GridAxis.name = {self.name!r} is invalid: must be a parameter "
+                              "name")
+        try:
+            vals = tuple(float(v) for v in self.values)
+        except (TypeError, ValueError):
+            raise OptionError(f"GridAxis {self.name}: values {self.values!r} are not numbers"
+                              ) from None
+        if not vals:
+            raise OptionError(f"GridAxis {self.name}: no values")
+        if not all(math.isfinite(v) for v in vals):
+            raise OptionError(f"GridAxis {self.name}: values must be finite, got {vals}")
+        d = np.diff(vals)
+        if len(vals) > 1 and not (np.all(d > 0) or np.all(d < 0)):
+            raise OptionError(f"GridAxis {self.name}: values must be strictly increasing or "
+                              f"decreasing (no repeats), got {vals}")
+        object.__setattr__(self, "values", vals)
+
+    @classmethod
+    def linspace(cls, name: str, start: float, stop: float, num: int) -> GridAxis:
+        """``num`` evenly spaced values from ``start`` to ``stop`` (both included)."""
+        check_range("GridAxis", "num", num, 1, 10**7, integer=True)
+        for what, v in (("start", start), ("stop", stop)):
+            check_range("GridAxis", what, v)
+        if num == 1 and start != stop:
+            raise OptionError(f"GridAxis {name}: num = 1 needs start == stop, got "
+                              f"{start:g}:{stop:g}")
+        if num > 1 and start == stop:
+            raise OptionError(f"GridAxis {name}: start == stop = {start:g} with num = {num} > 1")
+        return cls(name, tuple(np.linspace(float(start), float(stop), num).tolist()))
+
+    @property
+    def size(self) -> int:
+        return len(self.values)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "values": list(self.values)}
+
+
+def parse_grid(text: str) -> GridAxis:
+    """Parse ``NAME=START:STOP:N`` (``N`` values, ends included) or ``NAME=V1,V2,...``.
+
+    Raises
+    ------
+    OptionError
+        With the offending text and the expected form.
+    """
+    form = "NAME=START:STOP:N (e.g. gamma=1.1:1.8:36) or NAME=V1,V2,..."
+    name, sep, spec = str(text).partition("=")
+    name, spec = name.strip(), spec.strip()
+    if not sep or not name or not spec:
+        raise OptionError(f"grid {text!r} is invalid: expected {form}")
+    if ":" in spec:
+        parts = spec.split(":")
+        if len(parts) != 3:
+            raise OptionError(f"grid {text!r} is invalid: expected {form}")
+        try:
+            start, stop = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise OptionError(f"grid {text!r}: START and STOP must be numbers") from None
+        try:
+            num = int(parts[2])
+        except ValueError:
+            raise OptionError(f"grid {text!r}: N = {parts[2]!r} must be an integer >= 1"
+                              ) from None
+        if num < 1:
+            raise OptionError(f"grid {text!r}: N = {num} must be an integer >= 1")
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            raise OptionError(f"grid {text!r}: START and STOP must be finite")
+        return GridAxis.linspace(name, start, stop, num)
+    try:
+        vals = tuple(float(v) for v in spec.split(","))
+    except ValueError:
+        raise OptionError(f"grid {text!r} is invalid: expected {form}") from None
+    return GridAxis(name, vals)
+
+
+@dataclass(frozen=True)
+class Tie:
+    """A parameter that follows a swept one: ``name = factor * source``."""
+
+    name: str
+    source: str
+    factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_range("Tie", "factor", self.factor)
+        if self.name == self.source:
+            raise OptionError(f"tie {self.name}={self.source} ties a parameter to itself")
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "source": self.source, "factor": self.factor}
+
+    def __str__(self) -> str:
+        return f"{self.name}={'' if self.factor == 1 else f'{self.factor:g}*'}{self.source}"
+
+
+def parse_tie(text: str) -> Tie:
+    """Parse ``NAME=SOURCE`` or ``NAME=FACTOR*SOURCE`` (e.g. ``B2=B1``, ``B2=2*B1``)."""
+    form = "NAME=SOURCE or NAME=FACTOR*SOURCE (e.g. B2=B1, B2=2*B1)"
+    name, sep, rhs = str(text).partition("=")
+    name, rhs = name.strip(), rhs.strip()
+    if not sep or not name or not rhs:
+        raise OptionError(f"tie {text!r} is invalid: expected {form}")
+    factor = 1.0
+    if "*" in rhs:
+        a, _, b = rhs.partition("*")
+        try:
+            factor, source = float(a), b.strip()
+        except ValueError:
+            raise OptionError(f"tie {text!r}: FACTOR {a.strip()!r} is not a number; expected "
+                              f"{form}") from None
+    else:
+        source = rhs
+    if not source or not source.replace("_", "").isalnum():
+        raise OptionError(f"tie {text!r} is invalid: expected {form}")
+    return Tie(name, source, factor)
+
+
+# ================================================================== problem
+@dataclass(frozen=True)
+class GaitSpec:
+    """How a gait is found from scratch (start points and restarts of a sweep).
+
+    Give either ``finder`` or ``q``.
+
+    Attributes
+    ----------
+    name
+        The gait's name, stored in the output (e.g. ``'dominant'``).
+    finder
+        ``'module:function'`` of a named-gait finder called as
+        ``function(system, params, name, energy=energy, **kw)`` and returning a
+        :class:`~edubot_opt.orbit.solve.GaitSolution` (e.g.
+        ``'edubot_opt_problems.edubot:edubot_gait'``); workers import it.
+    q, sequence, settle
+        Or: a section state near the gait, the event word (``None``: the
+        simulated one) and mirrored returns to apply first, for
+        :func:`~edubot_opt.orbit.gaits.solve_gait`.
+    first_event
+        If set, a solution counts as this gait only if its word starts with this
+        event (a re-discovered sequence must still land on the same leg).
+    """
+
+    name: str
+    finder: str | None = None
+    q: tuple[float, ...] | None = None
+    sequence: tuple[str, ...] | None = None
+    settle: int = 0
+    first_event: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise OptionError(f"GaitSpec.name = {self.name!r} is invalid: must be a non-empty "
+                              "string")
+        if (self.finder is None) == (self.q is None):
+            raise OptionError("GaitSpec needs exactly one of finder ('module:function') and q "
+                              "(a section state)")
+        if self.finder is not None:
+            _import_finder(self.finder)
+        if self.q is not None:
+            try:
+                q = tuple(float(v) for v in self.q)
+            except (TypeError, ValueError):
+                raise OptionError(f"GaitSpec.q = {self.q!r} is invalid: must be numbers"
+                                  ) from None
+            if not all(math.isfinite(v) for v in q):
+                raise OptionError(f"GaitSpec.q = {self.q!r} is invalid: must be finite")
+            object.__setattr__(self, "q", q)
+        if self.sequence is not None:
+            seq = self.sequence
+            object.__setattr__(self, "sequence",
+                               tuple(seq.split()) if isinstance(seq, str) else tuple(seq))
+        check_range("GaitSpec", "settle", self.settle, 0, 10**6, integer=True)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "finder": self.finder,
+                "q": None if self.q is None else list(self.q),
+                "sequence": None if self.sequence is None else list(self.sequence),
+                "settle": self.settle, "first_event": self.first_event}
+
+
+def _import_finder(ref: str) -> Callable:
+    mod, sep, fn = str(ref).partition(":")
+    if not sep or not mod or not fn:
+        raise OptionError(f"GaitSpec.finder = {ref!r} is invalid: must be 'module:function'")
+    try:
+        obj = getattr(importlib.import_module(mod), fn)
+    except (ImportError, AttributeError) as exc:
+        raise OptionError(f"GaitSpec.finder = {ref!r} cannot be imported: {exc}") from None
+    if not callable(obj):
+        raise OptionError(f"GaitSpec.finder = {ref!r} is not callable")
+    return obj
+
+
+@dataclass(frozen=True)
+class SweepProblem:
+    """What is solved at every grid point: model, gait and fixed parameters.
+
+    Attributes
+    ----------
+    system
+        The model; workers rebuild it from ``system.info`` (needs
+        ``info['family']`` with a registered model factory).
+    gait
+        :class:`GaitSpec`: how the gait is found from scratch.
+    params
+        Fixed parameter values; with ``preset``, overrides of the preset (its
+        derived values, e.g. ``J = M w^2 / 3``, then follow the swept ones).
+    preset
+        Name of a registered :class:`~edubot_opt.model.presets.Preset`, or ``None``
+        (``params`` and the model's defaults give every value).
+    energy, energy_output
+        Pose the gait at this energy (conservative models; or sweep ``'energy'``).
+    transcription, solve_options
+        BVP discretisation and solver options (defaults as in ``solve_gait``).
+    roll_state
+        State whose largest ``|value|`` over the orbit is stored as ``max_roll``
+        (``'th'`` for the EduBot), or ``None``.
+    """
+
+    system: HybridSystem
+    gait: GaitSpec
+    params: Mapping[str, float] = field(default_factory=dict)
+    preset: str | None = None
+    energy: float | None = None
+    energy_output: str = "E"
+    transcription: TranscriptionOptions | None = None
+    solve_options: SolveOptions | None = None
+    roll_state: str | None = None
+
+    def __post_init__(self) -> None:
+        from edubot_opt.io.persistence import model_from_info
+
+        if not isinstance(self.system, HybridSystem):
+            raise OptionError(f"SweepProblem.system must be a HybridSystem, got "
+                              f"{type(self.system).__name__}")
+        if not isinstance(self.gait, GaitSpec):
+            raise OptionError("SweepProblem.gait must be a GaitSpec")
+        sec = self.system.require_section()
+        object.__setattr__(self, "params", dict(self.params))
+        if self.preset is not None:
+            get_preset(self.preset)  # ParameterError names the registered presets
+        for name in self.params:
+            if name not in self.system.parameter_names and (
+                    self.preset is None or name not in get_preset(self.preset).values):
+                raise ParameterError(f"SweepProblem.params: {self.system.name} has no parameter "
+                                     f"{name!r}; valid names: "
+                                     f"{', '.join(self.system.parameter_names)}")
+        # the workers must be able to rebuild the model: fail here, not in every task
+        model_from_info(self.system.info, self.system.name)
+        if self.transcription is None:
+            closing = "symmetry" if sec.symmetry is not None else "periodic"
+            object.__setattr__(self, "transcription", TranscriptionOptions(closing=closing))
+        if self.solve_options is None:
+            object.__setattr__(self, "solve_options", SolveOptions())
+        if self.gait.q is not None and len(self.gait.q) != len(sec.chart_names):
+            raise OptionError(f"GaitSpec.q has {len(self.gait.q)} values; the section chart is "
+                              f"({', '.join(sec.chart_names)})")
+        if self.roll_state is not None and self.roll_state not in self.system.state_names:
+            raise OptionError(f"SweepProblem.roll_state = {self.roll_state!r} is not a state of "
+                              f"{self.system.name}: {', '.join(self.system.state_names)}")
+        if self.energy is not None:
+            check_range("SweepProblem", "energy", self.energy)
+            self._check_energy_output()
+
+    def _check_energy_output(self) -> None:
+        if self.energy_output not in self.system.output_names:
+            raise OptionError(f"SweepProblem.energy_output = {self.energy_output!r} is not an "
+                              f"output of {self.system.name}: "
+                              f"{', '.join(self.system.output_names) or 'none'}")
+
+    def values(self, point: Mapping[str, float]) -> np.ndarray:
+        """Validated parameter vector at ``point`` (swept and tied values)."""
+        overrides = {**self.params, **{k: v for k, v in point.items() if k != "energy"}}
+        if self.preset is not None:
+            pre = get_preset(self.preset)
+            vals = {**pre.resolve({k: v for k, v in overrides.items() if k in pre.values}),
+                    **overrides}
+        else:
+            vals = overrides
+        return self.system.param_vector(vals)
+
+    def document(self) -> dict:
+        """Plain-data description a worker rebuilds the problem from (and the file records)."""
+        return {
+            "model": {"name": self.system.name, "info": _plain(self.system.info)},
+            "gait": self.gait.to_dict(),
+            "params": dict(self.params),
+            "preset": self.preset,
+            "energy": self.energy,
+            "energy_output": self.energy_output,
+            "transcription": asdict(self.transcription),
+            "solve_options": asdict(self.solve_options),
+            "roll_state": self.roll_state,
+        }
+
+
+def _plain(obj):
+    """JSON-ready copy (tuples to lists, numpy scalars to Python)."""
+    return json.loads(json.dumps(obj, default=lambda o: o.item() if hasattr(o, "item")
+                                 else list(o)))
+
+
+# ================================================================== options
+@dataclass(frozen=True)
+class SweepOptions:
+    """How a sweep is run.
+
+    Attributes
+    ----------
+    backend
+        ``'auto'`` (``'dask'`` with a ``scheduler``, else ``'processes'``, or
+        ``'serial'`` for one worker), ``'serial'`` (this process), ``'processes'``
+        (a local process pool) or ``'dask'`` (a Dask distributed cluster).
+    workers
+        Processes of the local pool; 0: one per available core.
+    scheduler
+        Address of a Dask scheduler (``tcp://host:8786``) for ``'dask'``.
+    neighbours
+        Converged neighbours tried as seeds per point (in order of grid index).
+    substeps
+        When a warm start does not converge, walk from the neighbour's parameters
+        in this many natural-parameter steps (0: never).
+    rediscover
+        When a warm start fails, re-pose the BVP in the event words the gait may
+        have changed to: the one simulated from the nearest section state at the
+        new parameters, or the old word with the offending events reordered.
+    fallback
+        When every neighbour seed fails, also try the gait from scratch (costly:
+        a named search at every point beyond a region's border).
+    restart_stride
+        Lattice of from-scratch restarts in unreached parts of the grid (every
+        ``restart_stride``-th index along each axis; 1: every unreached point;
+        0: none, only the start points). Without ``islands`` they are tried only
+        while no gait has been found (the start points failed).
+    islands
+        Also look for regions not connected to the ones found: restart on the
+        lattice whenever the found regions are exhausted (costly: a search from
+        scratch at every unreached lattice point).
+    verify
+        Admissibility check of every point: ``'full'`` (fine grid plus an
+        independent adaptive simulation) or ``'fast'`` (fine grid only).
+    checkpoint_seconds
+        Save the output file at the end of a front at most this often
+        (0: after every front); it is always saved at the end and on an interrupt.
+    chunks_per_worker
+        A front is split into about this many tasks per worker (load balance
+        against per-task overhead).
+    max_points
+        Solve at most this many points in this call, then stop (0: no limit);
+        a later call with the same file carries on.
+    connect_timeout
+        Seconds to wait for the Dask scheduler.
+    """
+
+    backend: str = "auto"
+    workers: int = 0
+    scheduler: str | None = None
+    neighbours: int = 2
+    substeps: int = 4
+    rediscover: bool = True
+    fallback: bool = False
+    restart_stride: int = 4
+    islands: bool = False
+    verify: str = "full"
+    checkpoint_seconds: float = 30.0
+    chunks_per_worker: int = 4
+    max_points: int = 0
+    connect_timeout: float = 30.0
+
+    def __post_init__(self) -> None:
+        o = "SweepOptions"
+        check_choice(o, "backend", self.backend, ("auto", "serial", "processes", "dask"))
+        check_range(o, "workers", self.workers, 0, 4096, integer=True)
+        check_range(o, "neighbours", self.neighbours, 1, 64, integer=True)
+        check_range(o, "substeps", self.substeps, 0, 1000, integer=True)
+        check_range(o, "restart_stride", self.restart_stride, 0, 10**6, integer=True)
+        check_choice(o, "verify", self.verify, ("full", "fast"))
+        check_range(o, "checkpoint_seconds", self.checkpoint_seconds, 0.0)
+        check_range(o, "chunks_per_worker", self.chunks_per_worker, 1, 10**4, integer=True)
+        check_range(o, "max_points", self.max_points, 0, integer=True)
+        check_range(o, "connect_timeout", self.connect_timeout, 0.0, lower_strict=True)
+        check_choice(o, "rediscover", self.rediscover, (True, False))
+        check_choice(o, "fallback", self.fallback, (True, False))
+        check_choice(o, "islands", self.islands, (True, False))
+        if self.scheduler is not None and (not isinstance(self.scheduler, str)
+                                           or not self.scheduler.strip()):
+            raise OptionError(f"SweepOptions.scheduler = {self.scheduler!r} is invalid: must be "
+                              "a scheduler address such as tcp://127.0.0.1:8786")
+        if self.backend == "dask" and self.scheduler is None:
+            raise OptionError("SweepOptions.backend = 'dask' needs a scheduler address "
+                              "(SweepOptions.scheduler) or a client passed to run_sweep")
+        if self.scheduler is not None and self.backend in ("serial", "processes"):
+            raise OptionError(f"SweepOptions.scheduler is set but backend = {self.backend!r}; "
+                              "use backend 'dask' or 'auto'")
+
+    def resolved_backend(self, client=None) -> str:
+        if self.backend != "auto":
+            return self.backend
+        if self.scheduler is not None or client is not None:
+            return "dask"
+        return "serial" if self.n_workers() == 1 else "processes"
+
+    def n_workers(self) -> int:
+        if self.workers:
+            return self.workers
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not on Linux
+            return max(1, os.cpu_count() or 1)
+
+
+# ================================================================== worker
+@dataclass(frozen=True)
+class _Seed:
+    """A start for one point: a neighbour's solution or the gait from scratch."""
+
+    kind: str  # 'neighbour' or 'scratch'
+    index: int = SEED_SCRATCH
+    sequence: tuple[str, ...] = ()
+    nodes: tuple[int, ...] = ()
+    w: np.ndarray | None = None
+    q0: np.ndarray | None = None
+    p: np.ndarray | None = None  #: the neighbour's parameters
+    energy: float | None = None
+
+
+@dataclass(frozen=True)
+class _Task:
+    index: int
+    p: np.ndarray
+    energy: float | None
+    seeds: tuple[_Seed, ...]
+    fallback: bool
+
+
+@dataclass(frozen=True)
+class PointOutcome:
+    """What a worker found at one grid point (plain data, no CasADi objects)."""
+
+    index: int
+    status: Status
+    message: str
+    seed_from: int = SEED_NONE
+    sequence: tuple[str, ...] = ()
+    nodes: tuple[int, ...] = ()
+    w: np.ndarray | None = None
+    z0: np.ndarray | None = None
+    q0: np.ndarray | None = None
+    multipliers: np.ndarray | None = None
+    spectral_radius: float = math.nan
+    stable: bool = False
+    admissible: bool = False
+    period: float = math.nan
+    residual: float = math.nan
+    error_estimate: float = math.nan
+    iterations: int = -1
+    attempts: int = 0
+    measures: Mapping[str, float] = field(default_factory=dict)
+    solve_time: float = math.nan
+
+
+class _Worker:
+    """A rebuilt problem with its solvers (one per worker process and problem)."""
+
+    def __init__(self, doc: dict) -> None:
+        from edubot_opt.io.persistence import model_from_info
+
+        self.doc = doc
+        self.system = model_from_info(doc["model"]["info"], doc["model"]["name"])
+        self.gait = GaitSpec(**{k: (tuple(v) if isinstance(v, list) else v)
+                                for k, v in doc["gait"].items()})
+        self.transcription = TranscriptionOptions(**doc["transcription"])
+        self.solve_options = SolveOptions(**doc["solve_options"])
+        self.energy_output = doc["energy_output"]
+        self.roll_state = doc["roll_state"]
+        self.verify = doc["verify"]
+        self.rediscover = doc["rediscover"]
+        self.substeps = int(doc["substeps"])
+        self.solvers: dict = {}  # (events, nodes) -> GaitSolver
+        self.finder = _import_finder(self.gait.finder) if self.gait.finder else None
+
+    def solver(self, sequence, nodes, energy):
+        from edubot_opt.orbit.solve import GaitSolver
+
+        key = (tuple(sequence), tuple(nodes))
+        if key not in self.solvers:
+            self.solvers[key] = GaitSolver(
+                self.system, sequence, self.transcription,
+                self.energy_output if energy is not None else None, self.solve_options,
+                nodes=nodes)
+        return self.solvers[key]
+
+    # ------------------------------------------------------------ attempts
+    def _accept(self, sol: GaitSolution) -> str | None:
+        """``None`` if ``sol`` is this gait, else why not."""
+        if not sol.success:
+            return sol.message
+        fe = self.gait.first_event
+        if fe is not None and sol.sequence[0] != fe:
+            return (f"the solution follows {' '.join(sol.sequence)}, which does not start with "
+                    f"{fe} (another gait)")
+        return None
+
+    def _reposed(self, p, q, energy, old, failed: GaitSolution | None):
+        """``(how, thunk)`` of solves in the event words the gait may have changed to.
+
+        As at a sequence change of a continuation: the word simulated from ``q``
+        (the failed solution's section state if it converged, else the
+        neighbour's) and its closed form, and, after an admissibility failure,
+        the old word with two events swapped or the unscheduled event moved forward.
+        """
+        from edubot_opt.continuation.engine import reposed_words
+        from edubot_opt.orbit.gaits import discover, forced_guess
+        from edubot_opt.orbit.transcription import Schedule, choose_nodes, guess_from_simulation
+
+        closing = self.transcription.closing
+        try:
+            found = discover(self.system, p, q, mirrored=closing == "symmetry")
+        except NoReturnError:
+            found = None
+        adm = failed.admissibility if failed is not None and failed.converged else None
+        words = reposed_words(self.system, tuple(old), adm.kind if adm else "",
+                              adm.segment if adm else None, adm.guard if adm else None,
+                              closing, found)
+        seen = {tuple(old)}
+        fe = self.gait.first_event
+        out = []
+        for how, word, disc in words:
+            if word in seen or (fe is not None and word[0] != fe):
+                continue
+            seen.add(word)
+            try:
+                schedule = Schedule.from_sequence(self.system, word, closing)
+            except ModelError:
+                continue
+
+            def run(schedule=schedule, disc=disc):
+                if disc is not None and disc.sequence[: len(schedule.events)] == schedule.events:
+                    guess = guess_from_simulation(schedule, disc.simulation)
+                else:
+                    guess = forced_guess(self.system, schedule, p, q)
+                energy_name = self.energy_output if energy is not None else None
+                nodes = choose_nodes(self.system, schedule.modes, guess, p, self.transcription,
+                                     energy_name)
+                solver = self.solver(schedule.events, nodes, energy)
+                return solver.solve(p, solver.bvp.pack_guess(guess), energy=energy,
+                                    verify=True if self.verify == "full" else "fast")
+
+            out.append((f"{how} {' '.join(word)}", run))
+        return out
+
+    def _scratch(self, p, energy) -> GaitSolution:
+        from edubot_opt.orbit.gaits import solve_gait
+
+        g = self.gait
+        if self.finder is not None:
+            kw = {"transcription": self.transcription, "options": self.solve_options}
+            try:
+                params = inspect.signature(self.finder).parameters
+                if "solver_cache" in params or any(
+                        v.kind is inspect.Parameter.VAR_KEYWORD for v in params.values()):
+                    kw["solver_cache"] = self.solvers
+            except (TypeError, ValueError):  # pragma: no cover - builtins
+                pass
+            if energy is not None:
+                kw["energy"] = energy
+            return self.finder(self.system, self.system.param_dict(p), g.name, **kw)
+        return solve_gait(self.system, p, g.q, sequence=g.sequence, settle=g.settle,
+                          energy=energy, energy_output=self.energy_output,
+                          transcription=self.transcription, options=self.solve_options,
+                          solver_cache=self.solvers)
+
+    def _walk(self, solver, seed: _Seed, task: _Task, verify) -> GaitSolution:
+        """Solve at ``task.p`` by natural-parameter steps from the neighbour's parameters."""
+        w = seed.w
+        e0 = seed.energy if seed.energy is not None else task.energy
+        n = self.substeps
+        for k in range(1, n + 1):
+            s = k / n
+            p = (1 - s) * seed.p + s * task.p
+            e = None if task.energy is None else (1 - s) * e0 + s * task.energy
+            sol = solver.solve(p, w, energy=e, verify=verify if k == n else False)
+            if not sol.converged:
+                return sol
+            w = sol.w
+        return sol
+
+    def solve(self, task: _Task) -> PointOutcome:
+        t0 = time.perf_counter()
+        notes: list[str] = []
+        best: tuple[int, GaitSolution, int] | None = None  # (rank, solution, seed index)
+        errors: list[str] = []
+        attempts = 0
+        verify = True if self.verify == "full" else "fast"
+
+        def consider(sol: GaitSolution, seed_index: int, what: str):
+            nonlocal best
+            why = self._accept(sol)
+            if why is None:
+                return sol
+            notes.append(f"{what}: {why}")
+            rank = 0 if sol.converged else 1  # converged-but-inadmissible beats unconverged
+            if best is None or rank < best[0]:
+                best = (rank, sol, seed_index)
+            return None
+
+        def attempt(fn, seed_index: int, what: str):
+            nonlocal attempts
+            attempts += 1
+            try:
+                return consider(fn(), seed_index, what)
+            except (GaitNotFoundError, ModelError, NoReturnError) as exc:
+                # a seed that gives no guess (the orbit does not return, a scheduled guard
+                # never fires) is an ordinary failure of that attempt
+                notes.append(f"{what}: {' '.join(str(exc).split())}")
+            except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+                text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                notes.append(f"{what}: {text}")
+                errors.append(text)
+            return None
+
+        found = None
+        seed_used = SEED_NONE
+        for seed in task.seeds:
+            if seed.kind == "scratch":
+                found = attempt(lambda: self._scratch(task.p, task.energy), SEED_SCRATCH,
+                                f"from scratch ({self.gait.name})")
+                if found is not None:
+                    seed_used = SEED_SCRATCH
+                    break
+                continue
+            what = f"from neighbour {seed.index}"
+            solver = self.solver(seed.sequence, seed.nodes, task.energy)
+            found = attempt(lambda s=seed, solver=solver: solver.solve(
+                task.p, s.w, energy=task.energy, verify=verify), seed.index, what)
+            direct = best[1] if best is not None and best[2] == seed.index else None
+            if found is None and self.substeps and seed.p is not None and not (
+                    direct is not None and direct.converged):
+                # one grid step may be too far for Newton near a border: walk there in
+                # sub-steps (natural-parameter continuation), each from the last
+                found = attempt(lambda s=seed, solver=solver: self._walk(solver, s, task, verify),
+                                seed.index, f"{what} in {self.substeps} sub-steps")
+            if found is None and self.rediscover:
+                # the gait may have changed its event sequence here
+                failed = best[1] if best is not None and best[2] == seed.index else None
+                q = failed.q0 if failed is not None and failed.converged else seed.q0
+                try:
+                    tries = self._reposed(task.p, q, task.energy, seed.sequence, failed)
+                except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+                    tries = []
+                    notes.append(f"{what}, re-posing: {type(exc).__name__}: {exc}")
+                for how, run in tries:
+                    found = attempt(run, seed.index, f"{what}, re-posed as {how}")
+                    if found is not None:
+                        break
+            if found is not None:
+                seed_used = seed.index
+                break
+        if found is None and task.fallback and not any(s.kind == "scratch" for s in task.seeds):
+            found = attempt(lambda: self._scratch(task.p, task.energy), SEED_SCRATCH,
+                            f"fallback from scratch ({self.gait.name})")
+            if found is not None:
+                seed_used = SEED_SCRATCH
+        elapsed = time.perf_counter() - t0
+        if found is not None:
+            try:
+                return self._outcome(task, found, Status.CONVERGED, found.message, seed_used,
+                                     attempts, t0)
+            except Exception as exc:  # noqa: BLE001 - e.g. a grazing event in the multipliers
+                text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                return PointOutcome(task.index, Status.FAILED,
+                                    f"converged, but its analysis failed: {text}",
+                                    seed_from=seed_used, attempts=attempts, solve_time=elapsed)
+        reason = "; ".join(notes) or "no seed"
+        if best is not None and best[1].converged:
+            return self._outcome(task, best[1], Status.INADMISSIBLE, reason, best[2], attempts,
+                                 t0)
+        status = Status.FAILED if errors else Status.NO_GAIT
+        # a point only tried from scratch stays open to seeds from converged neighbours
+        scratch = bool(task.seeds) and all(s.kind == "scratch" for s in task.seeds)
+        return PointOutcome(task.index, status, reason,
+                            seed_from=SEED_SCRATCH if scratch else SEED_NONE, attempts=attempts,
+                            solve_time=elapsed)
+
+    def _outcome(self, task, sol: GaitSolution, status, message, seed_from, attempts, t0):
+        from edubot_opt.continuation.engine import orbit_measures
+
+        kw = {}
+        if status is Status.CONVERGED:
+            fl = sol.floquet()
+            kw = {"multipliers": np.asarray(fl.multipliers, complex).copy(),
+                  "spectral_radius": float(fl.spectral_radius), "stable": bool(fl.stable)}
+        meas = orbit_measures(sol)
+        if self.roll_state is not None:
+            meas["max_roll"] = meas[f"max_abs_{self.roll_state}"]
+        return PointOutcome(
+            task.index, status, message, seed_from=seed_from, sequence=tuple(sol.sequence),
+            nodes=tuple(int(k) for k in sol.bvp.layout.nodes), w=np.asarray(sol.w).copy(),
+            z0=np.asarray(sol.z0).copy(), q0=np.asarray(sol.q0).copy(),
+            admissible=bool(sol.admissible), period=float(sol.period),
+            residual=float(sol.residual), error_estimate=float(sol.error_estimate),
+            iterations=int(sol.iterations), attempts=attempts, measures=meas,
+            solve_time=time.perf_counter() - t0, **kw)
+
+
+#: per-process workers, by the digest of their problem document
+_WORKERS: dict[str, _Worker] = {}
+
+
+def _digest(doc: dict) -> str:
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def warm_up(doc: dict) -> int:
+    """Import the solver stack and rebuild the problem in this process (pool start-up)."""
+    key = _digest(doc)
+    if key not in _WORKERS:
+        _WORKERS[key] = _Worker(doc)
+    return os.getpid()
+
+
+def solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
+    """Solve a list of points in this process (the task function of every backend).
+
+    The problem is rebuilt from ``doc`` once per process and cached with its solvers.
+    """
+    key = _digest(doc)
+    worker = _WORKERS.get(key)
+    if worker is None:
+        worker = _WORKERS[key] = _Worker(doc)
+    out = []
+    for task in tasks:
+        try:
+            out.append(worker.solve(task))
+        except Exception as exc:  # noqa: BLE001 - a broken point must not stop the sweep
+            out.append(PointOutcome(task.index, Status.FAILED,
+                                    f"{type(exc).__name__}: {' '.join(str(exc).split())} "
+                                    f"({traceback.format_exc(limit=-1).splitlines()[-2].strip()})"))
+    return out
+
+
+# ================================================================= backends
+class _SerialBackend:
+    name = "serial"
+    workers = 1
+
+    def run(self, doc, chunks) -> Iterator[tuple[list[_Task], list[PointOutcome] | Exception]]:
+        for chunk in chunks:
+            yield chunk, solve_chunk(doc, chunk)
+
+    def close(self) -> None:
+        pass
+
+
+class _PoolBackend:
+    name = "processes"
+
+    def __init__(self, workers: int, executor=None) -> None:
+        self.workers = workers
+        self._own = executor is None
+        self.executor = executor or self._new()
+
+    def _new(self):
+        import concurrent.futures as cf
+        import multiprocessing
+
+        # spawn: no fork of a process holding solver threads, tqdm's monitor or a Dask loop
+        return cf.ProcessPoolExecutor(max_workers=self.workers,
+                                      mp_context=multiprocessing.get_context("spawn"))
+
+    def warm(self, doc) -> None:
+        """Start the worker processes now (they import while this process works)."""
+        self._warming = [self.executor.submit(warm_up, doc) for _ in range(self.workers)]
+
+    def run(self, doc, chunks):
+        import concurrent.futures as cf
+        from concurrent.futures.process import BrokenProcessPool
+
+        futs = {self.executor.submit(solve_chunk, doc, c): c for c in chunks}
+        broken = False
+        try:
+            for f in cf.as_completed(futs):
+                try:
+                    yield futs[f], f.result()
+                except BrokenProcessPool as exc:
+                    broken = True
+                    yield futs[f], exc
+                except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
+                    yield futs[f], exc
+        finally:
+            for f in futs:
+                f.cancel()
+            if broken and self._own:
+                # a worker died (e.g. a crash in native code): the next front gets a new pool
+                self.executor.shutdown(wait=False, cancel_futures=True)
+                self.executor = self._new()
+
+    def close(self) -> None:
+        if self._own:
+            self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskBackend:
+    name = "dask"
+
+    def __init__(self, scheduler: str | None, client=None, timeout: float = 30.0) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise OptionError("the Dask backend needs dask.distributed: pip install "
+                              "'dask[distributed]' (or edubot_opt[dask])") from None
+        self._own = client is None
+        if client is None:
+            try:
+                client = Client(scheduler, timeout=timeout, set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise OptionError(f"cannot connect to the Dask scheduler at {scheduler!r}: "
+                                  f"{' '.join(str(exc).split())}") from None
+        self.client = client
+        self.workers = max(1, sum(w.get("nthreads", 1) for w in
+                                  client.scheduler_info().get("workers", {}).values()))
+        self._token = os.urandom(4).hex()
+        self._n = 0
+
+    def run(self, doc, chunks):
+        from distributed import as_completed
+
+        futs = {}
+        for c in chunks:
+            self._n += 1
+            f = self.client.submit(solve_chunk, doc, c, pure=False,
+                                   key=f"edubot-sweep-{self._token}-{self._n}")
+            futs[f.key] = (f, c)
+        try:
+            for f in as_completed([f for f, _ in futs.values()], loop=self.client.loop):
+                c = futs[f.key][1]
+                try:
+                    yield c, f.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. a killed worker
+                    yield c, exc
+        finally:
+            for f, _ in futs.values():
+                f.cancel()
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+
+
+# ==================================================================== store
+_FLOAT_VARS = ("spectral_radius", "period", "residual", "error_estimate", "solve_time",
+               "computed_at")
+
+
+class _Store:
+    """The sweep's arrays in memory (flat over the grid), to and from an xarray Dataset."""
+
+    def __init__(self, problem: SweepProblem, axes: tuple[GridAxis, ...], ties: tuple[Tie, ...]):
+        sys = problem.system
+        self.problem, self.axes, self.ties = problem, axes, ties
+        self.shape = tuple(a.size for a in axes)
+        n = self.n = int(np.prod(self.shape))
+        nx, d = sys.nx, len(sys.require_section().chart_names)
+        self.nmult = d - (1 if self._energy_posed() else 0)
+        self.status = np.zeros(n, np.int8)
+        self.message = np.array([""] * n, dtype=object)
+        self.wave = np.full(n, -1, np.int32)
+        self.seed_from = np.full(n, SEED_NONE, np.int32)
+        self.sequence_id = np.full(n, -1, np.int32)
+        self.words: list[tuple[str, ...]] = []
+        self.nodes: list[tuple[int, ...]] = [()] * n
+        self.w: list[np.ndarray | None] = [None] * n
+        self.z0 = np.full((n, nx), np.nan)
+        self.q0 = np.full((n, d), np.nan)
+        self.mult = np.full((n, self.nmult), np.nan + 0j)
+        self.stable = np.zeros(n, bool)
+        self.admissible = np.zeros(n, bool)
+        self.iterations = np.full(n, -1, np.int32)
+        self.attempts = np.zeros(n, np.int32)
+        self.floats = {k: np.full(n, np.nan) for k in _FLOAT_VARS}
+        names = [f"max_abs_{s}" for s in sys.state_names] + [f"max_{o}" for o in sys.output_names]
+        if problem.roll_state is not None:
+            names.insert(0, "max_roll")
+        self.measures = {k: np.full(n, np.nan) for k in names}
+        self.front: dict | None = None
+
+    def _energy_posed(self) -> bool:
+        return self.problem.energy is not None or any(a.name == "energy" for a in self.axes)
+
+    # ------------------------------------------------------------ updates
+    def word_id(self, seq: tuple[str, ...]) -> int:
+        if not seq:
+            return -1
+        if seq not in self.words:
+            self.words.append(seq)
+        return self.words.index(seq)
+
+    def record(self, r: PointOutcome, wave: int) -> None:
+        i = r.index
+        self.status[i] = int(r.status)
+        self.message[i] = r.message if len(r.message) <= MESSAGE_CHARS else (
+            r.message[: MESSAGE_CHARS - 3] + "...")
+        self.wave[i] = wave
+        self.seed_from[i] = r.seed_from
+        self.sequence_id[i] = self.word_id(tuple(r.sequence))
+        self.nodes[i] = tuple(r.nodes)
+        self.w[i] = None if r.w is None else np.asarray(r.w, float)
+        for arr, v in ((self.z0, r.z0), (self.q0, r.q0)):
+            arr[i] = np.nan if v is None else v
+        self.mult[i] = np.nan + 0j
+        if r.multipliers is not None:
+            m = np.asarray(r.multipliers, complex)[: self.nmult]
+            self.mult[i, : len(m)] = m
+        self.stable[i] = r.stable
+        self.admissible[i] = r.admissible
+        self.iterations[i] = r.iterations
+        self.attempts[i] = r.attempts
+        for k in ("spectral_radius", "period", "residual", "error_estimate", "solve_time"):
+            self.floats[k][i] = getattr(r, k)
+        self.floats["computed_at"][i] = time.time()
+        for k, arr in self.measures.items():
+            arr[i] = r.measures.get(k, np.nan)
+
+    # ------------------------------------------------------------ dataset
+    def attrs(self) -> dict:
+        doc = self.problem.document()
+        return {
+            "schema": SCHEMA,
+            "schema_version": SCHEMA_VERSION,
+            "title": f"{doc['gait']['name']} gait of {doc['model']['name']} over "
+                     + " x ".join(a.name for a in self.axes),
+            "model": doc["model"]["name"],
+            "gait": doc["gait"]["name"],
+            "problem": json.dumps(doc, sort_keys=True),
+            "parameters": json.dumps(self.problem.system.param_dict(
+                self.problem.values({})), sort_keys=True),
+            "grid": json.dumps([a.to_dict() for a in self.axes]),
+            "ties": json.dumps([t.to_dict() for t in self.ties]),
+            "written_by": f"edubot_opt {_version()}",
+        }
+
+    def to_dataset(self, complete: bool):
+        import xarray as xr
+
+        sys = self.problem.system
+        dims = tuple(a.name for a in self.axes)
+        sh = self.shape
+
+        def grid(a, extra=()):
+            return a.reshape(sh + tuple(extra))
+
+        coords: dict = {a.name: (a.name, np.asarray(a.values), _axis_attrs(sys, a.name))
+                        for a in self.axes}
+        for t in self.ties:
+            j = dims.index(t.source)
+            coords[t.name] = (t.source, t.factor * np.asarray(self.axes[j].values),
+                              {**_axis_attrs(sys, t.name),
+                               "long_name": f"{t.name} = {t.factor:g} * {t.source} (tied)"})
+        coords["state"] = ("state", np.array(sys.state_names, dtype=object))
+        coords["chart"] = ("chart", np.array(sys.require_section().chart_names, dtype=object))
+        nw = max([len(w) for w in self.w if w is not None], default=0)
+        ns = max([len(s) for s in self.nodes], default=0)
+        W = np.full((self.n, nw), np.nan)
+        w_size = np.zeros(self.n, np.int32)
+        N = np.zeros((self.n, ns), np.int16)
+        for i in range(self.n):
+            if self.w[i] is not None:
+                W[i, : len(self.w[i])] = self.w[i]
+                w_size[i] = len(self.w[i])
+            N[i, : len(self.nodes[i])] = self.nodes[i]
+        status_attrs = {"long_name": "outcome of the point",
+                        "flag_values": np.array([int(s) for s in Status], np.int8),
+                        "flag_meanings": " ".join(s.label for s in Status)}
+        v = {
+            "status": (dims, grid(self.status), status_attrs),
+            "message": (dims, grid(self.message.astype(str).astype(object)),
+                        {"long_name": "what happened (the reason when no gait was found)"}),
+            "sequence_id": (dims, grid(self.sequence_id),
+                            {"long_name": "event word: index into sequence_words (-1: none)"}),
+            "sequence_words": (("sequence",), np.array([" ".join(s) for s in self.words]
+                                                       or [""], dtype=object)),
+            "z0": (dims + ("state",), grid(self.z0, (sys.nx,)),
+                   {"long_name": "section state (pre-event) of the orbit"}),
+            "q0": (dims + ("chart",), grid(self.q0, (self.q0.shape[1],)),
+                   {"long_name": "chart coordinates of the section state"}),
+            "multiplier_re": (dims + ("multiplier",), grid(self.mult.real, (self.nmult,))),
+            "multiplier_im": (dims + ("multiplier",), grid(self.mult.imag, (self.nmult,))),
+            "stable": (dims, grid(self.stable), {"long_name": "spectral radius < 1"}),
+            "admissible": (dims, grid(self.admissible)),
+            "iterations": (dims, grid(self.iterations)),
+            "attempts": (dims, grid(self.attempts), {"long_name": "BVP solves tried"}),
+            "wave": (dims, grid(self.wave), {"long_name": "front in which the point was solved"}),
+            "seed_from": (dims, grid(self.seed_from),
+                          {"long_name": "flat grid index of the neighbour that seeded the "
+                                        "point (-1: from scratch, -2: none)"}),
+            "w": (dims + ("decision",), grid(W, (nw,)), {"long_name": "BVP decision vector"}),
+            "w_size": (dims, grid(w_size)),
+            "nodes": (dims + ("segment",), grid(N, (ns,)),
+                      {"long_name": "shooting intervals per segment"}),
+        }
+        for k, arr in self.floats.items():
+            v[k] = (dims, grid(arr))
+        v["solve_time"] = (dims, grid(self.floats["solve_time"]), {"units": "s"})
+        v["computed_at"] = (dims, grid(self.floats["computed_at"]),
+                            {"units": "s", "long_name": "Unix time (UTC) the point was solved"})
+        units = {s.name: s.unit for s in sys.states}
+        for k, arr in self.measures.items():
+            attrs = {}
+            state = self.problem.roll_state if k == "max_roll" else (
+                k[len("max_abs_"):] if k.startswith("max_abs_") else None)
+            if state is not None:
+                attrs = {"long_name": f"largest |{state}| over the orbit",
+                         "units": units.get(state, "")}
+            v[k] = (dims, grid(arr), attrs)
+        attrs = self.attrs()
+        attrs["complete"] = int(complete)
+        attrs["front"] = json.dumps(self.front)
+        return xr.Dataset(v, coords=coords, attrs=attrs)
+
+    def load(self, ds) -> None:
+        """Take over the points of a dataset written by :meth:`to_dataset`."""
+        words = [tuple(str(s).split()) for s in np.asarray(ds["sequence_words"].values)]
+        flat = {k: np.asarray(ds[k].values).reshape(self.n, *ds[k].shape[len(self.shape):])
+                for k in ds.data_vars if ds[k].dims[: len(self.shape)] == tuple(
+                    a.name for a in self.axes)}
+        self.status[:] = flat["status"]
+        self.message[:] = [str(m) for m in flat["message"]]
+        self.wave[:] = flat["wave"]
+        self.seed_from[:] = flat["seed_from"]
+        self.words = []
+        sid = flat["sequence_id"]
+        for i in range(self.n):
+            self.sequence_id[i] = self.word_id(words[sid[i]]) if sid[i] >= 0 else -1
+            k = int(flat["w_size"][i])
+            self.w[i] = flat["w"][i, :k].astype(float).copy() if k else None
+            self.nodes[i] = tuple(int(x) for x in flat["nodes"][i] if x > 0)
+        self.z0[:] = flat["z0"]
+        self.q0[:] = flat["q0"]
+        self.mult[:] = flat["multiplier_re"] + 1j * flat["multiplier_im"]
+        self.stable[:] = flat["stable"].astype(bool)
+        self.admissible[:] = flat["admissible"].astype(bool)
+        self.iterations[:] = flat["iterations"]
+        self.attempts[:] = flat["attempts"]
+        for k in self.floats:
+            self.floats[k][:] = flat[k]
+        for k in self.measures:
+            if k in flat:
+                self.measures[k][:] = flat[k]
+        front = ds.attrs.get("front", "null")
+        self.front = json.loads(front) if isinstance(front, str) else None
+
+
+def _axis_attrs(system: HybridSystem, name: str) -> dict:
+    if name == "energy":
+        return {"long_name": "energy of the gait", "units": "J"}
+    p = system.parameter(name)
+    return {"long_name": p.description or name, "units": p.unit}
+
+
+def _version() -> str:
+    from edubot_opt import __version__
+
+    return __version__
+
+
+# =================================================================== files
+def save_sweep(ds, path: str | os.PathLike) -> Path:
+    """Write a sweep dataset to ``path`` as netCDF3, atomically (temporary file, rename)."""
+    data = ds.to_netcdf(None, engine="scipy")
+    data = bytes(data) if not isinstance(data, bytes) else data
+    path = Path(path)
+    if str(path.parent) and not path.parent.is_dir():
+        raise PersistenceError(f"cannot write {str(path)!r}: the directory "
+                               f"{str(path.parent)!r} does not exist")
+    return write_atomic(path, lambda fh: fh.write(data), binary=True)
+
+
+def load_sweep(path: str | os.PathLike):
+    """Load a sweep file written by :func:`run_sweep` (fully into memory).
+
+    Raises
+    ------
+    PersistenceError
+        When the file is missing, unreadable or not a sweep of this schema version.
+    """
+    import xarray as xr
+
+    path = Path(path)
+    if not path.is_file():
+        raise PersistenceError(f"sweep file {str(path)!r} does not exist")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+        with xr.open_dataset(io.BytesIO(raw), engine="scipy", decode_times=False) as ds:
+            ds = ds.load()
+    except (OSError, ValueError, TypeError) as exc:
+        raise PersistenceError(f"{str(path)!r} is not a readable netCDF sweep file: "
+                               f"{' '.join(str(exc).split())}") from None
+    if ds.attrs.get("schema") != SCHEMA:
+        raise PersistenceError(f"{str(path)!r} is not an edubot_opt sweep (schema "
+                               f"{ds.attrs.get('schema')!r}, expected {SCHEMA!r})")
+    if int(ds.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
+        raise PersistenceError(f"{str(path)!r} has sweep schema version "
+                               f"{ds.attrs.get('schema_version')}; this version reads "
+                               f"{SCHEMA_VERSION}")
+    return ds
+
+
+def _check_same(ds, store: _Store, path) -> None:
+    """Refuse to resume into a file of another problem, grid or settings."""
+    mine = store.attrs()
+    what = {"model": "model", "gait": "gait", "problem": "problem settings (model options, "
+            "gait seed, fixed parameters, solver options)", "parameters": "fixed parameters",
+            "grid": "grid", "ties": "ties"}
+    for key, label in what.items():
+        theirs = ds.attrs.get(key)
+        if theirs != mine[key]:
+            def short(s):
+                s = str(s)
+                return s if len(s) <= 160 else s[:157] + "..."
+            raise SweepMismatchError(
+                f"{str(path)!r} holds a sweep with another {label} ({short(theirs)}, this "
+                f"sweep: {short(mine[key])}); give another output file or the same settings")
+
+
+# =================================================================== driver
+@dataclass(frozen=True)
+class SweepProgress:
+    """Passed to the ``progress`` callback after every finished task."""
+
+    done: int  #: points with a result (stored ones included)
+    total: int
+    new: int  #: points computed in this call
+    counts: Mapping[str, int]
+    wave: int
+
+
+@dataclass
+class SweepResult:
+    """Outcome of :func:`run_sweep`.
+
+    Attributes
+    ----------
+    dataset
+        The sweep as an :class:`xarray.Dataset` (see the module docstring).
+    path
+        Where it was saved (``None`` without ``out``).
+    complete
+        Every point has a result (``False`` after ``max_points``).
+    computed, skipped
+        Points solved by this call; points that had a result in the existing file.
+    solves
+        BVP solves tried by this call (every seed and re-discovery counts).
+    elapsed
+        Wall time of this call (s), backend start-up included.
+    backend, workers
+        Where the points were solved.
+    """
+
+    dataset: object
+    path: Path | None
+    complete: bool
+    computed: int
+    skipped: int
+    solves: int
+    elapsed: float
+    backend: str
+    workers: int
+
+    def counts(self) -> dict[str, int]:
+        """Points per status label."""
+        st = np.asarray(self.dataset["status"].values).ravel()
+        return {s.label: int(np.sum(st == int(s))) for s in Status}
+
+    def sequences(self) -> dict[str, int]:
+        """Converged points per event word."""
+        ds = self.dataset
+        words = [str(s) for s in np.asarray(ds["sequence_words"].values)]
+        st = np.asarray(ds["status"].values).ravel()
+        sid = np.asarray(ds["sequence_id"].values).ravel()
+        out: dict[str, int] = {}
+        for k, word in enumerate(words):
+            n = int(np.sum((sid == k) & (st == int(Status.CONVERGED))))
+            if n:
+                out[word] = n
+        return out
+
+    def to_dict(self) -> dict:
+        ds = self.dataset
+        st = np.asarray(ds["status"].values)
+        return {
+            "path": None if self.path is None else str(self.path),
+            "complete": self.complete, "computed": self.computed, "skipped": self.skipped,
+            "solves": self.solves, "elapsed": self.elapsed, "backend": self.backend,
+            "workers": self.workers, "counts": self.counts(), "sequences": self.sequences(),
+            "stable": int(np.sum(np.asarray(ds["stable"].values)
+                                 & (st == int(Status.CONVERGED)))),
+        }
+
+
+def _neighbour_table(shape: tuple[int, ...]) -> np.ndarray:
+    """``(n, 2 * ndim)`` flat indices of each point's neighbours along the axes (-1: none)."""
+    n = int(np.prod(shape))
+    idx = np.array(np.unravel_index(np.arange(n), shape)).T
+    cols = []
+    for ax, s in enumerate(shape):
+        for d in (-1, 1):
+            k = idx.copy()
+            k[:, ax] += d
+            ok = (k[:, ax] >= 0) & (k[:, ax] < s)
+            flat = np.full(n, -1, np.int64)
+            flat[ok] = np.ravel_multi_index(tuple(k[ok].T), shape)
+            cols.append(flat)
+    table = np.stack(cols, axis=1)
+    table.sort(axis=1)  # -1 first, then by flat index: the seed order
+    return table
+
+
+def _validate_grid(problem: SweepProblem, axes, ties):
+    sys = problem.system
+    if not axes:
+        raise OptionError("a sweep needs at least one grid axis")
+    names = [a.name for a in axes]
+    valid = ", ".join(sys.parameter_names)
+    energy_ok = problem.energy is None
+    for a in axes:
+        if names.count(a.name) > 1:
+            raise OptionError(f"grid parameter {a.name} is given twice")
+        if a.name == "energy":
+            if not energy_ok:
+                raise OptionError("grid energy: the problem already fixes the energy "
+                                  f"({problem.energy:g}); sweep energy or fix it, not both")
+            problem._check_energy_output()
+            continue
+        if a.name not in sys.parameter_names:
+            raise ParameterError(f"grid parameter {a.name!r} is not a parameter of "
+                                 f"{sys.name}; valid names: {valid}")
+        if a.name in problem.params:
+            raise OptionError(f"{a.name} is both swept (grid) and fixed (params = "
+                              f"{problem.params[a.name]:g}); give one")
+    seen = set()
+    for t in ties:
+        if t.name not in sys.parameter_names:
+            raise ParameterError(f"tie {t}: {t.name!r} is not a parameter of {sys.name}; "
+                                 f"valid names: {valid}")
+        if t.source not in names or t.source == "energy":
+            raise OptionError(f"tie {t}: the source {t.source!r} must be a swept parameter "
+                              f"({', '.join(n for n in names if n != 'energy')})")
+        if t.name in names:
+            raise OptionError(f"tie {t}: {t.name} is swept itself")
+        if t.name in problem.params:
+            raise OptionError(f"tie {t}: {t.name} is also fixed (params = "
+                              f"{problem.params[t.name]:g}); give one")
+        if t.name in seen:
+            raise OptionError(f"{t.name} is tied twice")
+        seen.add(t.name)
+
+
+def _point_values(axes, ties, shape, i) -> dict[str, float]:
+    idx = np.unravel_index(i, shape)
+    vals = {a.name: a.values[k] for a, k in zip(axes, idx, strict=True)}
+    for t in ties:
+        vals[t.name] = t.factor * vals[t.source]
+    return vals
+
+
+def _start_points(problem, axes, shape, starts) -> list[int]:
+    """Grid points nearest the base parameters (in grid steps) and the given starts."""
+    base = problem.system.param_dict(problem.values({}))
+    out = []
+    for pt in [None, *starts]:
+        idx = []
+        for a in axes:
+            if pt is not None and a.name in pt:
+                target = float(pt[a.name])
+            elif a.name == "energy":
+                target = problem.energy if problem.energy is not None else a.values[0]
+            else:
+                target = base[a.name]
+            idx.append(int(np.argmin(np.abs(np.asarray(a.values) - target))))
+        i = int(np.ravel_multi_index(idx, shape))
+        if i not in out:
+            out.append(i)
+    return out
+
+
+def _chunks(items: list, n_chunks: int) -> list[list]:
+    n_chunks = max(1, min(n_chunks, len(items)))
+    return [list(c) for c in np.array_split(np.array(items, dtype=object), n_chunks) if len(c)]
+
+
+def run_sweep(
+    problem: SweepProblem,
+    grid: Sequence[GridAxis] | GridAxis,
+    ties: Sequence[Tie] = (),
+    options: SweepOptions | None = None,
+    out: str | os.PathLike | None = None,
+    *,
+    starts: Iterable[Mapping[str, float]] = (),
+    progress: Callable[[SweepProgress], None] | None = None,
+    client=None,
+    executor=None,
+) -> SweepResult:
+    """Solve ``problem``'s gait at every point of ``grid``.
+
+    Parameters
+    ----------
+    problem
+        Model, gait and fixed parameters (:class:`SweepProblem`).
+    grid
+        The swept parameters (:class:`GridAxis`; see :func:`parse_grid`), the
+        dataset's dimensions in this order.
+    ties
+        Parameters that follow swept ones (:class:`Tie`).
+    options
+        :class:`SweepOptions`.
+    out
+        netCDF file. If it exists, its points are kept and skipped (it must be a
+        sweep of the same problem and grid, else :class:`SweepMismatchError`).
+    starts
+        Extra start points (parameter mappings; the nearest grid points are
+        solved from scratch first, like the point nearest the base parameters).
+    progress
+        Called with a :class:`SweepProgress` after every finished task.
+    client
+        A ``dask.distributed.Client`` to use (the ``'dask'`` backend).
+    executor
+        A ``concurrent.futures`` executor to use for the ``'processes'`` backend
+        (its workers must be able to import this package).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    EdubotOptError
+        Bad grid, tie, option or parameter value (before anything is solved),
+        or an existing ``out`` of another sweep.
+    """
+    t_start = time.perf_counter()
+    opt = options or SweepOptions()
+    axes = (grid,) if isinstance(grid, GridAxis) else tuple(grid)
+    ties = tuple(ties)
+    for a in axes:
+        if not isinstance(a, GridAxis):
+            raise OptionError(f"grid entries must be GridAxis (see parse_grid), got {a!r}")
+    _validate_grid(problem, axes, ties)
+    store = _Store(problem, axes, ties)
+    shape, n = store.shape, store.n
+    # every point's parameters, validated before any work (one line names the bad value)
+    P = np.empty((n, problem.system.np))
+    energies: list[float | None] = [problem.energy] * n
+    for i in range(n):
+        vals = _point_values(axes, ties, shape, i)
+        try:
+            P[i] = problem.values(vals)
+        except ParameterError as exc:
+            where = ", ".join(f"{k} = {v:g}" for k, v in vals.items())
+            raise ParameterError(f"grid point {where}: {exc}") from None
+        if "energy" in vals:
+            energies[i] = float(vals["energy"])
+    starts = list(starts)
+    for s in starts:
+        unknown = set(s) - {a.name for a in axes}
+        if unknown:
+            raise OptionError(f"start point {dict(s)}: {sorted(unknown)[0]!r} is not a swept "
+                              "parameter")
+    start_pts = _start_points(problem, axes, shape, starts)
+
+    path = None if out is None else Path(out)
+    if path is not None:
+        if path.is_dir():
+            raise PersistenceError(f"output {str(path)!r} is a directory; give a file name")
+        if str(path.parent) and not path.parent.is_dir():
+            raise PersistenceError(f"output {str(path)!r}: the directory "
+                                   f"{str(path.parent)!r} does not exist")
+        if path.exists():
+            ds_old = load_sweep(path)
+            _check_same(ds_old, store, path)
+            store.load(ds_old)
+    skipped = int(np.sum(store.status != Status.PENDING))
+
+    doc = {**problem.document(), "verify": opt.verify, "rediscover": opt.rediscover,
+           "substeps": opt.substeps}
+    backend_name = opt.resolved_backend(client)
+    backend = None
+    dispatched = solves = 0
+    touched: set[int] = set()
+    nbrs = _neighbour_table(shape)
+    last_save = time.monotonic()
+
+    def counts() -> dict[str, int]:
+        return {s.label: int(np.sum(store.status == int(s))) for s in Status}
+
+    def save(complete: bool):
+        if path is not None:
+            save_sweep(store.to_dataset(complete), path)
+
+    def open_points() -> np.ndarray:
+        """Points a neighbour may still seed: pending, or tried from scratch only."""
+        return (store.status == Status.PENDING) | (
+            (store.status != Status.CONVERGED) & (store.seed_from == SEED_SCRATCH))
+
+    def next_front() -> tuple[str, int, list[int]] | None:
+        """``(kind, wave, points)`` of the next front, by the rules of the module docstring."""
+        pending = store.status == Status.PENDING
+        if store.front is not None:
+            pts = [i for i in store.front["points"] if pending[i]]
+            if pts:
+                return store.front["kind"], store.front["wave"], pts
+        conv = store.status == Status.CONVERGED
+        # front of a point: one after the earliest front among its converged neighbours
+        nw = np.where(nbrs >= 0, np.where(conv[nbrs] & (nbrs >= 0), store.wave[nbrs],
+                                          np.iinfo(np.int32).max), np.iinfo(np.int32).max)
+        first = nw.min(axis=1)
+        cand = open_points() & (first < np.iinfo(np.int32).max)
+        if np.any(cand):
+            k = int(first[cand].min()) + 1
+            return "neighbour", k, [int(i) for i in np.nonzero(cand & (first == k - 1))[0]]
+        nxt = int(store.wave.max()) + 1 if np.any(store.wave >= 0) else 0
+        fresh = [i for i in start_pts if pending[i]]
+        if fresh and nxt == 0:
+            return "scratch", 0, fresh
+        if opt.restart_stride and (opt.islands or not np.any(conv)):
+            s = opt.restart_stride
+            idx = np.array(np.unravel_index(np.arange(n), shape))
+            on = pending & np.all(idx % s == 0, axis=0)
+            lattice = sorted({int(i) for i in np.nonzero(on)[0]} | set(fresh))
+            if lattice:
+                return "scratch", nxt, lattice
+        if fresh:
+            return "scratch", nxt, fresh
+        return None
+
+    def tasks_for(kind: str, wave: int, pts: list[int]) -> list[_Task]:
+        out_tasks = []
+        conv = store.status == Status.CONVERGED
+        for i in pts:
+            if kind == "scratch":
+                seeds: tuple[_Seed, ...] = (_Seed("scratch"),)
+            else:
+                cand = [int(j) for j in nbrs[i] if j >= 0 and conv[j]
+                        and store.wave[j] == wave - 1]
+                seeds = tuple(_Seed("neighbour", j, store.words[store.sequence_id[j]],
+                                    store.nodes[j], store.w[j], store.q0[j].copy(), P[j],
+                                    energies[j])
+                              for j in cand[: opt.neighbours])
+            out_tasks.append(_Task(i, P[i], energies[i], seeds, opt.fallback))
+        return out_tasks
+
+    limit = opt.max_points or math.inf
+    complete = False
+    try:
+        if backend_name == "serial":
+            backend = _SerialBackend()
+        elif backend_name == "processes":
+            backend = _PoolBackend(opt.n_workers(), executor)
+            backend.warm(doc)
+        else:
+            backend = _DaskBackend(opt.scheduler, client, opt.connect_timeout)
+        while True:
+            front = next_front()
+            if front is None:
+                # nothing converged reaches the rest: record why, the sweep is done
+                for i in np.nonzero(store.status == Status.PENDING)[0]:
+                    store.status[i] = Status.NO_GAIT
+                    store.message[i] = (
+                        "not reached: no converged neighbour (the gait's regions found do not "
+                        "extend here)" + (f", and no gait from scratch on the restart lattice "
+                                          f"(stride {opt.restart_stride})"
+                                          if opt.restart_stride and opt.islands else ""))
+                    store.floats["computed_at"][i] = time.time()
+                store.front = None
+                complete = True
+                break
+            if dispatched >= limit:
+                break
+            kind, wave, pts = front
+            pts = pts[: int(min(len(pts), limit - dispatched))]
+            store.front = {"kind": kind, "wave": wave, "points": front[2]}
+            tasks = tasks_for(kind, wave, pts)
+            chunks = _chunks(tasks, backend.workers * opt.chunks_per_worker)
+            # a lone start point is solved here while the workers start up (same code,
+            # same numbers); everything after it goes to the backend
+            runner = _SerialBackend() if kind == "scratch" and len(tasks) == 1 else backend
+            for chunk, res in runner.run(doc, chunks):
+                if isinstance(res, Exception):
+                    text = f"{type(res).__name__}: {' '.join(str(res).split())}"
+                    res = [PointOutcome(t.index, Status.FAILED, f"task failed: {text}")
+                           for t in chunk]
+                for r in res:
+                    store.record(r, wave)
+                    solves += r.attempts
+                    touched.add(r.index)
+                dispatched += len(res)
+                if progress is not None:
+                    progress(SweepProgress(int(np.sum(store.status != Status.PENDING)), n,
+                                           len(touched), counts(), wave))
+            if path is not None and time.monotonic() - last_save >= opt.checkpoint_seconds:
+                save(False)
+                last_save = time.monotonic()
+    finally:
+        # an interrupt or error keeps everything finished so far
+        with contextlib.suppress(Exception):
+            if not complete:
+                save(False)
+        if backend is not None:
+            backend.close()
+    if complete:
+        save(True)
+    ds = store.to_dataset(complete)
+    return SweepResult(ds, path, complete, len(touched), skipped, solves,
+                       time.perf_counter() - t_start, backend_name,
+                       1 if backend is None else int(backend.workers))
+
