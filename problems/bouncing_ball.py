@@ -276,6 +276,6 @@ BOUNCING_BALL = register_preset(
 
 
 # ----------------------------------------------------------------- persistence
-from edubot_opt.io.persistence import register_model_factory  # noqa: E402
+from edubot_opt.model.registry import register_model_factory  # noqa: E402
 
 register_model_factory("bouncing_ball", lambda info: bouncing_ball_model())

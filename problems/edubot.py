@@ -31,9 +31,9 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from edubot_opt.io.persistence import register_model_factory
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
 from edubot_opt.model.presets import Preset, register_preset
+from edubot_opt.model.registry import register_model_factory
 
 VARIANTS = ("damped", "conservative")
 LIFTOFF_RULES = ("rest_length", "unilateral")

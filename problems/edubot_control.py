@@ -31,8 +31,8 @@ import functools
 
 from edubot_opt_problems.edubot import edubot_model
 
-from edubot_opt.io.persistence import register_model_factory
 from edubot_opt.model.hybrid import HybridSystem, Parameter
+from edubot_opt.model.registry import register_model_factory
 from edubot_opt.study.control import with_parameter_factors
 
 __all__ = ["INPUTS", "edubot_control_model"]

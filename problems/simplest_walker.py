@@ -47,9 +47,9 @@ import math
 import casadi as ca
 import numpy as np
 
-from edubot_opt.io.persistence import register_model_factory
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
 from edubot_opt.model.presets import Preset, register_preset
+from edubot_opt.model.registry import register_model_factory
 
 __all__ = [
     "simplest_walker_model", "post_impact", "pre_impact_chart", "GARCIA_1998", "SIMPLEST_WALKER",

@@ -50,9 +50,9 @@ from collections.abc import Mapping
 import casadi as ca
 
 from edubot_opt.core.errors import ModelError
-from edubot_opt.io.persistence import register_model_factory
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
 from edubot_opt.model.presets import Preset, register_preset
+from edubot_opt.model.registry import register_model_factory
 
 __all__ = [
     "slip_model", "apex_energy", "apex_speed", "SLIP", "SEYFARTH_ENERGY", "SECTIONS", "FLIGHT",

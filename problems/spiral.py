@@ -18,8 +18,8 @@ import math
 
 import casadi as ca
 
-from edubot_opt.io.persistence import register_model_factory
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
+from edubot_opt.model.registry import register_model_factory
 
 __all__ = ["spiral_model", "spiral_multiplier", "MODE"]
 

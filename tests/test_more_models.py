@@ -44,7 +44,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, root
 
 from edubot_opt.core.errors import ModelError, ParameterError
-from edubot_opt.io.persistence import model_from_info
+from edubot_opt.model.registry import model_from_info
 from edubot_opt.orbit.gaits import solve_gait
 from edubot_opt.orbit.transcription import TranscriptionOptions
 from edubot_opt.sim.returnmap import ReturnMap

@@ -373,7 +373,7 @@ class SweepProblem:
     roll_state: str | None = None
 
     def __post_init__(self) -> None:
-        from edubot_opt.io.persistence import model_from_info
+        from edubot_opt.model.registry import model_from_info
 
         if not isinstance(self.system, HybridSystem):
             raise OptionError(f"SweepProblem.system must be a HybridSystem, got "
@@ -608,7 +608,7 @@ class _Worker:
     """A rebuilt problem with its solvers (one per worker process and problem)."""
 
     def __init__(self, doc: dict) -> None:
-        from edubot_opt.io.persistence import model_from_info
+        from edubot_opt.model.registry import model_from_info
 
         self.doc = doc
         self.system = model_from_info(doc["model"]["info"], doc["model"]["name"])
