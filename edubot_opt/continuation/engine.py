@@ -304,7 +304,7 @@ def _point(st: _State, w, mu_s, g, stats, tangent, opt, verify=True) -> GaitSolu
         verify = "fast"
     P = st.corr.P(st.base_P, mu_s)
     p = P[: st.solver.system.np]
-    return st.solver._finish(p, P, w, g, stats, 0.0, st.energy, verify)
+    return st.solver.finish(p, P, w, g, stats, 0.0, st.energy, verify)
 
 
 def _make_point(sol: GaitSolution, mu: float, tangent, opt: ContinuationOptions) -> BranchPoint:

@@ -28,6 +28,7 @@ from types import MappingProxyType
 import casadi as ca
 import numpy as np
 
+from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError, ParameterError
 
 __all__ = [
@@ -187,12 +188,22 @@ class HybridSystem:
     description
         One-paragraph description for reports.
 
+    Notes
+    -----
+    The compiled functions of a model are reached by name: :meth:`vector_field`,
+    :meth:`reset_map`, :meth:`guard`, :meth:`output`, :meth:`outputs`,
+    :meth:`domain` (and :meth:`function` for the per-mode stacks the simulator
+    uses). Each is a CasADi ``Function`` with named inputs ``x``, ``p`` and a
+    named output, built once and kept in :attr:`cache`.
+
     Examples
     --------
     >>> sys = HybridSystem("bouncer", [StateVar("y"), StateVar("v")], [Parameter("g", 9.81)])
     >>> y, v, g = sys.sym("y"), sys.sym("v"), sys.sym("g")
     >>> sys.add_mode("fall", ca.vertcat(v, -g))
     >>> sys.add_transition("impact", "fall", "fall", y, -1, reset=ca.vertcat(y, -0.9 * v))
+    >>> float(sys.reset_map("fall", "impact")(x=[0.0, -2.0], p=[9.81])["xplus"][1])
+    1.8
     """
 
     def __init__(
@@ -215,7 +226,11 @@ class HybridSystem:
         self._transitions: dict[str, list[Transition]] = {}
         self._terminals: list[Terminal] = []
         self.section: Section | None = None
-        self._cache: dict[tuple, object] = {}
+        #: compiled functions of the model, keyed ``(kind, *args)``: the kinds of
+        #: :meth:`function`, ``('rk_flow', mode, steps, energy, keep)``
+        #: (:func:`~edubot_opt.orbit.transcription.flow_function`) and
+        #: ``('compiled', mode)`` (:func:`~edubot_opt.sim.simulate.compiled`)
+        self.cache = FunctionCache(f"HybridSystem {name}")
         self.info: dict[str, object] = {}
 
     # ------------------------------------------------------------------ names
@@ -427,31 +442,122 @@ class HybridSystem:
         return {q.name: float(v) for q, v in zip(self.parameters, values, strict=False)}
 
     # ---------------------------------------------------------- compilation
-    def function(self, key: str, *args) -> ca.Function:
-        """Cached CasADi ``Function`` objects of the model.
+    def vector_field(self, mode: str) -> ca.Function:
+        """The vector field of ``mode``: ``F(x=..., p=...)['xdot']``.
 
-        ``function('rhs', mode)``, ``function('outputs', mode)``,
-        ``function('guards', mode)`` (transitions then terminals),
-        ``function('guard_rates', mode)`` (time derivative of the guards),
-        ``function('reset', mode, name)``, ``function('chart')``,
-        ``function('lift')``, ``function('symmetry')``.
+        Parameters
+        ----------
+        mode
+            Mode name (see :attr:`modes`).
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x`` (``nx``), ``p`` (``np``); output ``xdot`` (``nx``).
         """
-        ck = (key, *args)
+        return self.function("rhs", mode)
+
+    def reset_map(self, mode: str, transition: str) -> ca.Function:
+        """The reset of the transition ``transition`` leaving ``mode``: ``F(x=, p=)['xplus']``.
+
+        A transition defined without a reset (e.g. a liftoff) has the identity.
+
+        Parameters
+        ----------
+        mode, transition
+            Source mode and transition name (see :meth:`transitions_from`).
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x`` (pre-event state), ``p``; output ``xplus`` (post-event state).
+        """
+        return self.function("reset", mode, transition)
+
+    def guard(self, mode: str, transition: str) -> ca.Function:
+        """The scalar guard of a transition leaving ``mode``: ``F(x=, p=)['g']``.
+
+        The transition fires where ``g`` crosses zero in its ``direction``.
+
+        Parameters
+        ----------
+        mode, transition
+            Source mode and transition name.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x``, ``p``; output ``g`` (``1 x 1``).
+        """
+        return self.function("guard", mode, transition)
+
+    def output(self, mode: str, name: str) -> ca.Function:
+        """The named output ``name`` (e.g. a leg force or the energy) of ``mode``.
+
+        Parameters
+        ----------
+        mode
+            Mode name.
+        name
+            Output name (see :attr:`output_names`).
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x``, ``p``; output called ``name``.
+        """
+        return self.function("output", mode, name)
+
+    def outputs(self, mode: str) -> ca.Function:
+        """All outputs of ``mode`` stacked in :attr:`output_names` order: ``F(x=, p=)['y']``."""
+        return self.function("outputs", mode)
+
+    def domain(self, mode: str) -> ca.Function:
+        """Domain expressions of ``mode`` (``>= 0`` where it is valid): ``F(x=, p=)['d']``."""
+        return self.function("domain", mode)
+
+    def function(self, key: str, *args) -> ca.Function:
+        """Cached CasADi ``Function`` objects of the model, by kind.
+
+        ``function('rhs', mode)`` (:meth:`vector_field`), ``function('outputs', mode)``,
+        ``function('output', mode, name)``, ``function('domain', mode)``,
+        ``function('guard', mode, name)``, ``function('guards', mode)`` (transitions
+        then terminals), ``function('guard_rates', mode)`` (time derivative of the
+        guards), ``function('reset', mode, name)`` (:meth:`reset_map`),
+        ``function('chart')``, ``function('lift')``, ``function('symmetry')``;
+        Jacobians for sensitivities: ``function('event_jacobians', mode, name)``
+        (``x, p -> R_x, dg, xplus``: reset Jacobian, guard gradient, reset),
+        ``function('chart_jacobian')`` (``x, p -> dq_dx``),
+        ``function('lift_jacobian')`` (``q, p -> dx_dq, dx_dp``) and
+        ``function('symmetry_jacobian')`` (``x, p -> dxs_dx, xs``).
+        Stored in :attr:`cache` under ``(key, *args)``.
+        """
+        return self.cache.get((key, *args), lambda: self._build_function(key, *args))
+
+    def _build_function(self, key: str, *args) -> ca.Function:
         tag = re.sub(r"[^0-9A-Za-z]+", "_", "_".join(str(a) for a in args)).strip("_")
-        if ck in self._cache:
-            return self._cache[ck]  # type: ignore[return-value]
         x, p = self.x, self.p
         if key == "rhs":
             rhs = self._need_mode(args[0]).rhs
-            f = ca.Function(f"rhs_{tag}", [x, p], [rhs], ["x", "p"], ["xdot"])
-        elif key == "outputs":
+            return ca.Function(f"rhs_{tag}", [x, p], [rhs], ["x", "p"], ["xdot"])
+        if key == "outputs":
             m = self._need_mode(args[0])
             outs = ca.vertcat(*m.outputs.values()) if m.outputs else ca.SX(0, 1)
-            f = ca.Function(f"out_{tag}", [x, p], [outs], ["x", "p"], ["y"])
-        elif key == "domain":
+            return ca.Function(f"out_{tag}", [x, p], [outs], ["x", "p"], ["y"])
+        if key == "output":
             m = self._need_mode(args[0])
-            f = ca.Function(f"domain_{tag}", [x, p], [m.domain], ["x", "p"], ["d"])
-        elif key in ("guards", "guard_rates"):
+            if args[1] not in m.outputs:
+                raise ModelError(f"mode {m.name!r} has no output {args[1]!r}; its outputs are "
+                                 f"{list(m.outputs)}")
+            return ca.Function(f"out_{tag}", [x, p], [m.outputs[args[1]]], ["x", "p"],
+                               [str(args[1])])
+        if key == "domain":
+            m = self._need_mode(args[0])
+            return ca.Function(f"domain_{tag}", [x, p], [m.domain], ["x", "p"], ["d"])
+        if key == "guard":
+            tr = self.transition(args[0], args[1])
+            return ca.Function(f"guard_{tag}", [x, p], [tr.guard], ["x", "p"], ["g"])
+        if key in ("guards", "guard_rates"):
             m = self._need_mode(args[0])
             g = ca.vertcat(
                 *[t.guard for t in self._transitions[m.name]], *[t.guard for t in self._terminals]
@@ -460,25 +566,39 @@ class HybridSystem:
                 g = ca.SX(0, 1)
             if key == "guard_rates":
                 g = ca.jtimes(g, x, m.rhs)
-            f = ca.Function(f"{key}_{tag}", [x, p], [g], ["x", "p"], ["g"])
-        elif key == "reset":
+            return ca.Function(f"{key}_{tag}", [x, p], [g], ["x", "p"], ["g"])
+        if key == "reset":
             tr = self.transition(args[0], args[1])
             r = x if tr.reset is None else tr.reset
-            f = ca.Function(f"reset_{tag}", [x, p], [r], ["x", "p"], ["xplus"])
-        elif key in ("chart", "lift", "symmetry"):
+            return ca.Function(f"reset_{tag}", [x, p], [r], ["x", "p"], ["xplus"])
+        if key == "event_jacobians":
+            tr = self.transition(args[0], args[1])
+            r = x if tr.reset is None else tr.reset
+            return ca.Function(f"event_jac_{tag}", [x, p],
+                               [ca.jacobian(r, x), ca.gradient(tr.guard, x), r], ["x", "p"],
+                               ["R_x", "dg", "xplus"])
+        if key in ("chart", "lift", "symmetry", "chart_jacobian", "lift_jacobian",
+                   "symmetry_jacobian"):
             sec = self.require_section()
+            if key == "chart_jacobian":
+                return ca.Function(key, [x, p], [ca.jacobian(sec.chart, x)], ["x", "p"],
+                                   ["dq_dx"])
+            if key == "lift_jacobian":
+                return ca.Function(key, [sec.q, p], [ca.jacobian(sec.lift, sec.q),
+                                                     ca.jacobian(sec.lift, p)],
+                                   ["q", "p"], ["dx_dq", "dx_dp"])
             if key == "chart":
-                f = ca.Function("chart", [x, p], [sec.chart], ["x", "p"], ["q"])
-            elif key == "lift":
-                f = ca.Function("lift", [sec.q, p], [sec.lift], ["q", "p"], ["x"])
-            else:
-                if sec.symmetry is None:
-                    raise ModelError(f"model {self.name} has no section symmetry")
-                f = ca.Function("symmetry", [x, p], [sec.symmetry.state_map], ["x", "p"], ["xs"])
-        else:
-            raise ModelError(f"unknown function kind {key!r}")
-        self._cache[ck] = f
-        return f
+                return ca.Function("chart", [x, p], [sec.chart], ["x", "p"], ["q"])
+            if key == "lift":
+                return ca.Function("lift", [sec.q, p], [sec.lift], ["q", "p"], ["x"])
+            if sec.symmetry is None:
+                raise ModelError(f"model {self.name} has no section symmetry")
+            sm = sec.symmetry.state_map
+            if key == "symmetry_jacobian":
+                return ca.Function(key, [x, p], [ca.jacobian(sm, x), sm], ["x", "p"],
+                                   ["dxs_dx", "xs"])
+            return ca.Function("symmetry", [x, p], [sm], ["x", "p"], ["xs"])
+        raise ModelError(f"unknown function kind {key!r}")
 
     def require_section(self) -> Section:
         if self.section is None:

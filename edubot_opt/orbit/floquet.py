@@ -27,14 +27,19 @@ theorem, without saltation matrices.
 
 from __future__ import annotations
 
-import cmath
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 import scipy.linalg
 
-__all__ = ["Floquet", "floquet_from_solution", "ift_jacobian", "saltation_matrix"]
+from edubot_opt.core.jsonio import multipliers_json
+
+__all__ = [
+    "Floquet", "floquet_from_solution", "ift_jacobian", "saltation_matrix", "SaltationProduct",
+    "saltation_product", "return_map_sensitivities",
+]
 
 
 #: multipliers within this distance of the unit circle count as on it
@@ -88,13 +93,12 @@ class Floquet:
         return complex(self.multipliers[0])
 
     def to_dict(self) -> dict:
+        """JSON-ready multipliers (each ``{"re", "im", "abs"}``), radius and verdict."""
         return {
-            "multipliers": [{"re": float(m.real), "im": float(m.imag), "abs": float(abs(m)),
-                             "arg": float(cmath.phase(m))} for m in self.multipliers],
-            "full_stride_multipliers": [{"re": float(m.real), "im": float(m.imag)}
-                                        for m in self.full_stride],
-            "trivial_multipliers": [{"name": n, "re": float(complex(v).real),
-                                     "im": float(complex(v).imag)} for n, v in self.trivial],
+            "multipliers": multipliers_json(self.multipliers),
+            "full_stride_multipliers": multipliers_json(self.full_stride),
+            "trivial_multipliers": [{"name": n, **multipliers_json([v])[0]}
+                                    for n, v in self.trivial],
             "spectral_radius": self.spectral_radius,
             "stable": bool(self.stable),
         }
@@ -106,7 +110,7 @@ def _sorted(ev: np.ndarray) -> np.ndarray:
 
 
 def saltation_matrix(Rx, f_minus, f_plus, dg) -> np.ndarray:
-    """Saltation matrix ``Xi = R_x + (f+ - R_x f-) dg^T / (dg . f-)``."""
+    """Saltation matrix ``Xi = R_x + (f+ - R_x f-) dg^T / (dg . f-)`` (numeric)."""
     Rx = np.asarray(Rx, float)
     f_minus, f_plus, dg = (np.asarray(v, float).ravel() for v in (f_minus, f_plus, dg))
     rate = float(dg @ f_minus)
@@ -115,90 +119,167 @@ def saltation_matrix(Rx, f_minus, f_plus, dg) -> np.ndarray:
     return Rx + np.outer(f_plus - Rx @ f_minus, dg) / rate
 
 
-def _sens(bvp) -> dict:
-    """Cached sensitivity functions of a BVP's system (built once)."""
-    if getattr(bvp, "_sens_cache", None) is not None:
-        return bvp._sens_cache
-    sys = bvp.system
-    x, p = sys.x, sys.p
-    x0, T = ca.SX.sym("x0", sys.nx), ca.SX.sym("T")
-    pl = ca.vertcat(p, 0)  # the unfolding parameter is zero on the orbit
-    flow_jac = {m: ca.Function(f"phi{i}", [x0, T, p], [ca.jacobian(F(x0, T, pl), x0)])
-                for i, (m, F) in enumerate(bvp._flows.items())}
-    ev = {}
-    for tr in bvp.schedule.transitions:
-        key = (tr.source, tr.name)
-        if key in ev:
-            continue
-        r = x if tr.reset is None else tr.reset
-        ev[key] = ca.Function("ev", [x, p], [ca.jacobian(r, x), ca.gradient(tr.guard, x), r])
-    w, P = bvp._w, bvp._P
-    cache = {
-        "flow_jac": flow_jac,
-        "events": ev,
-        "rhs": {m: sys.function("rhs", m) for m in sys.modes},
-        "jac_g": ca.Function("jg", [w, P], [ca.jacobian(bvp.g, w)]),
-        "jac_end": ca.Function("je", [w, P], [ca.jacobian(bvp.ends(w, P)[:, -1], w)]),
-    }
-    bvp._sens_cache = cache
-    return cache
+@dataclass(frozen=True)
+class SaltationProduct:
+    """The pieces of the return-map Jacobian of a BVP orbit (see :func:`saltation_product`).
+
+    All entries are CasADi matrices: ``DM`` for a numeric orbit, ``MX`` for a
+    symbolic one.
+
+    Attributes
+    ----------
+    M
+        ``Phi_{m-1} Xi_{m-1} ... Xi_1 Phi_0 Xi_0``: the section state to the end
+        state (pre last event).
+    S
+        Jacobian of the closing map (the symmetry, or the identity).
+    Pi
+        Projection along the flow onto the last guard at the end state.
+    Dlift, Dchart
+        Jacobians of the lift at ``chart(z0)`` and of the chart at ``z0``.
+    """
+
+    M: object
+    S: object
+    Pi: object
+    Dlift: object
+    Dchart: object
+
+    @property
+    def monodromy(self):
+        """``S M``: full-state monodromy at the section state."""
+        return ca.mtimes(self.S, self.M)
+
+    @property
+    def jacobian(self):
+        """``Dchart S Pi M Dlift``: the return map in chart coordinates."""
+        return ca.mtimes([self.Dchart, self.S, self.Pi, self.M, self.Dlift])
 
 
-def _chart_jacobians(sys, p, z0, x_end_sym):
-    sec = sys.require_section()
-    q = sec.q
-    Dlift = np.asarray(ca.Function("dl", [q, sys.p], [ca.jacobian(sec.lift, q)])(
-        np.asarray(sys.function("chart")(z0, p)).ravel(), p))
-    Dchart = np.asarray(ca.Function("dc", [sys.x, sys.p], [ca.jacobian(sec.chart, sys.x)])(
-        x_end_sym, p))
-    return Dlift, Dchart
+def saltation_product(bvp, w, P, flow_jacobian: Callable) -> SaltationProduct:
+    """The saltation-matrix product of a BVP orbit, numeric or symbolic.
+
+    ``J = Dchart S Pi Phi_{m-1} Xi_{m-1} ... Xi_1 Phi_0 Xi_0 Dlift`` with
+    ``Phi_j`` the products of the flow Jacobians over the shooting intervals of
+    segment ``j``, ``Xi`` the saltation matrices
+    ``R_x + (f+ - R_x f-) dg^T / (dg . f-)`` of the events, ``Pi`` the projection
+    along the flow onto the last guard and ``S`` the closing map's Jacobian.
+
+    Parameters
+    ----------
+    bvp
+        The :class:`~edubot_opt.orbit.transcription.ShootingBVP`.
+    w, P
+        Decision vector and NLP parameters: numbers (the product is a ``DM``)
+        or CasADi ``MX`` expressions (an ``MX``, with exact derivatives).
+    flow_jacobian
+        ``(mode, x0, dt) -> d flow / d x0`` of one shooting interval (the
+        caller decides which parameters, and which unfolding value, it uses).
+
+    Returns
+    -------
+    SaltationProduct
+    """
+    sys_, sch, L = bvp.system, bvp.schedule, bvp.layout
+    pm = P[: sys_.np]
+    rhs = {m: sys_.vector_field(m) for m in sys_.modes}
+
+    def xi(tr, xm):
+        Rx, dg, xp = sys_.function("event_jacobians", tr.source, tr.name)(xm, pm)
+        fm = rhs[tr.source](xm, pm)
+        fp = rhs[tr.target](xp, pm)
+        return Rx + ca.mtimes(fp - ca.mtimes(Rx, fm), dg.T) / ca.dot(dg, fm)
+
+    z0, T = L.z0(w), L.T(w)
+    ends = bvp.ends(w, P)
+    M = xi(sch.transitions[0], z0)
+    for j, m in enumerate(sch.modes):
+        K = L.nodes[j]
+        for k in range(K):
+            M = ca.mtimes(flow_jacobian(m, L.X(w, j, k), T[j] / K), M)
+        if j + 1 < sch.n_segments:
+            M = ca.mtimes(xi(sch.transitions[j + 1], ends[:, j]), M)
+    last = sch.transitions[-1]
+    x_end = ends[:, -1]
+    if bvp.options.closing == "symmetry":
+        S = sys_.function("symmetry_jacobian")(x_end, pm)[0]
+    else:
+        S = ca.DM.eye(sys_.nx)
+    _, dg, _ = sys_.function("event_jacobians", last.source, last.name)(x_end, pm)
+    f_end = rhs[last.source](x_end, pm)
+    Pi = ca.DM.eye(sys_.nx) - ca.mtimes(f_end, dg.T) / ca.dot(dg, f_end)
+    Dlift = sys_.function("lift_jacobian")(sys_.function("chart")(z0, pm), pm)[0]
+    Dchart = sys_.function("chart_jacobian")(z0, pm)
+    return SaltationProduct(M, S, Pi, Dlift, Dchart)
 
 
-def _symmetry_jac(sys, bvp, p, x):
-    if bvp.options.closing != "symmetry":
-        return np.eye(sys.nx), x
-    sm = sys.require_section().symmetry.state_map
-    f = ca.Function("sj", [sys.x, sys.p], [ca.jacobian(sm, sys.x), sm])
-    J, y = f(x, p)
-    return np.asarray(J), np.asarray(y).ravel()
+def _flow_jacobians(bvp) -> dict:
+    """``{mode: (x0, T, p) -> d flow / d x0}`` at zero unfolding (cached on the BVP)."""
+
+    def build() -> dict:
+        sys_ = bvp.system
+        x0, T, p = ca.SX.sym("x0", sys_.nx), ca.SX.sym("T"), sys_.p
+        pl = ca.vertcat(p, 0)  # the unfolding parameter is zero on the orbit
+        return {m: ca.Function(f"phi{i}", [x0, T, p], [ca.jacobian(F(x0, T, pl), x0)])
+                for i, (m, F) in enumerate(bvp.flows.items())}
+
+    return bvp.cache.get(("floquet", "flow_jacobians"), build)
 
 
 def floquet_from_solution(sol) -> Floquet:
     """Multipliers of a converged :class:`~edubot_opt.orbit.solve.GaitSolution`."""
     bvp, sys, p = sol.bvp, sol.system, sol.params
-    sens = _sens(bvp)
-    parts = bvp.unpack(sol.w)
-    sch, nodes = bvp.schedule, bvp.layout.nodes
-    T, X = parts["T"], parts["X"]
+    phi = _flow_jacobians(bvp)
     P = bvp.nlp_params(p, sol.energy if bvp.energy else None)
-    ends = np.asarray(bvp.ends(sol.w, P)).T
-
-    def xi(tr, xm):
-        Rx, dg, xp = (np.asarray(v) for v in sens["events"][(tr.source, tr.name)](xm, p))
-        fm = np.asarray(sens["rhs"][tr.source](xm, p)).ravel()
-        fp = np.asarray(sens["rhs"][tr.target](xp.ravel(), p)).ravel()
-        return saltation_matrix(Rx, fm, fp, dg)
-
-    z0 = parts["z0"]
-    M = xi(sch.transitions[0], z0)
-    for j, m in enumerate(sch.modes):
-        K = nodes[j]
-        for k in range(K):
-            M = np.asarray(sens["flow_jac"][m](X[j][k], T[j] / K, p)) @ M
-        if j + 1 < sch.n_segments:
-            M = xi(sch.transitions[j + 1], ends[j]) @ M
-    last = sch.transitions[-1]
-    x_end = ends[-1]
-    Sx, _ = _symmetry_jac(sys, bvp, p, x_end)
-    monodromy = Sx @ M
-    # projection onto the section along the flow at the end (time of the last event)
-    _, dg, _ = (np.asarray(v) for v in sens["events"][(last.source, last.name)](x_end, p))
-    dg = dg.ravel()
-    f_end = np.asarray(sens["rhs"][last.source](x_end, p)).ravel()
-    Pi = np.eye(sys.nx) - np.outer(f_end, dg) / float(dg @ f_end)
-    Dlift, Dchart = _chart_jacobians(sys, p, z0, z0)
-    jac = Dchart @ Sx @ Pi @ M @ Dlift
+    prod = saltation_product(bvp, np.asarray(sol.w, float), P,
+                             lambda m, x0, dt: phi[m](x0, dt, p))
+    z0 = bvp.unpack(sol.w)["z0"]
+    monodromy = np.asarray(prod.monodromy)
+    jac = np.asarray(prod.jacobian)
     return _classify(sys, bvp, sol, jac, monodromy, z0, p)
+
+
+def return_map_sensitivities(sol, inputs: Sequence[int] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)``: the return map's Jacobians in the chart and in parameters, by the IFT.
+
+    The open shooting equations ``G(z0, v, P) = 0`` (every row of the BVP
+    except the closing condition; ``v`` = durations and nodes) define
+    ``v(z0, P)``; with ``z0 = lift(q, p)`` and ``q+ = chart(S x_end(z0, v, P), p)``
+    (:meth:`~edubot_opt.orbit.transcription.ShootingBVP.open_sensitivities`),
+
+        dv = -G_v^{-1} (G_z0 dz0 + G_P dP),
+        A = q+_z0 lift_q + q+_v dv/dq,
+        B = q+_z0 lift_u + q+_v dv/du + q+_u.
+
+    Parameters
+    ----------
+    sol
+        A converged :class:`~edubot_opt.orbit.solve.GaitSolution`.
+    inputs
+        Indices of the model parameters ``u`` of ``B`` (empty: ``B`` has no columns).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``A`` (``d x d``) and ``B`` (``d x len(inputs)``).
+    """
+    bvp, sys_ = sol.bvp, sol.system
+    L, p = bvp.layout, np.asarray(sol.params, float)
+    idx = list(inputs)
+    P = bvp.nlp_params(p, sol.energy if bvp.energy else None)
+    Gw, GP, Qw, QP = (np.asarray(m) for m in bvp.open_sensitivities()(sol.w, P))
+    cols_z0 = np.arange(L.i_z0.start, L.i_z0.stop)
+    cols_v = np.arange(L.i_T.start, L.i_X.stop)
+    q0 = np.asarray(sys_.function("chart")(bvp.unpack(sol.w)["z0"], p)).ravel()
+    Lq, Lp = (np.asarray(m) for m in sys_.function("lift_jacobian")(q0, p))
+    Lu = Lp[:, idx]
+    Gv, Gz = Gw[:, cols_v], Gw[:, cols_z0]
+    dv = -np.linalg.solve(Gv, np.hstack([Gz @ Lq, Gz @ Lu + GP[:, idx]]))
+    d = len(q0)
+    Qz, Qv = Qw[:, cols_z0], Qw[:, cols_v]
+    A = Qz @ Lq + Qv @ dv[:, :d]
+    B = Qz @ Lu + Qv @ dv[:, d:] + QP[:, idx]
+    return A, B
 
 
 def _classify(sys, bvp, sol, jac, monodromy, z0, p) -> Floquet:
@@ -232,23 +313,7 @@ def ift_jacobian(sol) -> np.ndarray:
 
     The shooting equations without the closing (and energy) rows determine the
     nodes and durations as functions of ``z0 = lift(q)``; differentiating them
-    implicitly gives ``d x_end / d q`` directly from the BVP.
+    implicitly gives ``d x_end / d q`` directly from the BVP, without saltation
+    matrices (the ``A`` of :func:`return_map_sensitivities`).
     """
-    bvp, sys, p = sol.bvp, sol.system, sol.params
-    sens = _sens(bvp)
-    L = bvp.layout
-    P = bvp.nlp_params(p, sol.energy if bvp.energy else None)
-    Jg = np.asarray(sens["jac_g"](sol.w, P))
-    Je = np.asarray(sens["jac_end"](sol.w, P))
-    n_open = sum(L.nodes) * L.nx + L.n_seg  # rows before the closing condition
-    cols_z0 = np.arange(L.i_z0.start, L.i_z0.stop)
-    cols_u = np.arange(L.i_T.start, L.i_X.stop)
-    Gu = Jg[:n_open][:, cols_u]
-    Gz = Jg[:n_open][:, cols_z0]
-    z0 = bvp.unpack(sol.w)["z0"]
-    x_end = np.asarray(bvp.ends(sol.w, P))[:, -1]
-    Sx, _ = _symmetry_jac(sys, bvp, p, x_end)
-    Dlift, Dchart = _chart_jacobians(sys, p, z0, z0)
-    du = -np.linalg.solve(Gu, Gz @ Dlift)
-    dxe = Je[:, cols_u] @ du + Je[:, cols_z0] @ Dlift
-    return Dchart @ Sx @ dxe
+    return return_map_sensitivities(sol)[0]

@@ -18,26 +18,69 @@ the segment and the condition; it is never reported as a gait.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import Enum
 
 import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError
+from edubot_opt.core.jsonio import to_jsonable
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
 from edubot_opt.sim.simulate import SimOptions, SimStatus, compiled, simulate
 
-__all__ = ["SolveOptions", "GaitSolver", "GaitSolution", "Admissibility"]
+__all__ = [
+    "SolveOptions", "GaitSolver", "GaitSolution", "GaitStatus", "Admissibility",
+    "AdmissibilityStatus", "IPOPT_CONVERGED", "ipopt_converged",
+]
 
-# IPOPT statuses after which the residual check decides (the BVP has no objective)
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT return statuses of a converged run: the residual and admissibility
+#: checks (or a design's verification) decide from there
+IPOPT_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def ipopt_converged(status: str) -> bool:
+    """Whether an IPOPT ``return_status`` is one of :data:`IPOPT_CONVERGED`."""
+    return str(status) in IPOPT_CONVERGED
+
+
+class GaitStatus(str, Enum):
+    """How a gait solve ended (:attr:`GaitSolution.status`)."""
+
+    SUCCESS = "success"  #: converged, residual within tolerance, admissible
+    #: converged, residual within tolerance, admissibility not checked (``verify=False``)
+    NOT_VERIFIED = "not_verified"
+    IPOPT_FAILED = "ipopt_failed"  #: IPOPT did not converge
+    RESIDUAL_TOO_LARGE = "residual_too_large"  #: converged, but the residual exceeds ``tol``
+    INADMISSIBLE = "inadmissible"  #: a solved orbit that violates an admissibility condition
+    #: declared a failure by its user (e.g. a gait search rejecting the orbit; see ``message``)
+    FAILED = "failed"
+
+
+_GAIT_FOUND = (GaitStatus.SUCCESS, GaitStatus.NOT_VERIFIED)
+
+
+class AdmissibilityStatus(str, Enum):
+    """Outcome of an admissibility check: which condition failed, if any."""
+
+    ADMISSIBLE = "admissible"
+    NOT_CHECKED = "not_checked"
+    DURATION = "duration"  #: a segment duration at or below ``min_duration``
+    GUARD = "guard"  #: an unscheduled guard or terminal condition fires inside a segment
+    EARLY_EVENT = "early_event"  #: the scheduled guard fires before the segment's end
+    DIRECTION = "direction"  #: a scheduled event crosses its guard against its direction
+    DOMAIN = "domain"  #: a domain condition of a mode is violated
+    SEQUENCE = "sequence"  #: the adaptive simulation follows another event sequence
+    UNFOLDING = "unfolding"  #: the unfolding parameter of a fixed-energy BVP is not zero
 
 
 @dataclass(frozen=True)
@@ -96,18 +139,44 @@ class SolveOptions:
 
 @dataclass(frozen=True)
 class Admissibility:
-    """Outcome of the admissibility check of a solved orbit."""
+    """Outcome of the admissibility check of a solved orbit.
 
-    admissible: bool
+    Attributes
+    ----------
+    success, message
+        Admissible (or accepted unchecked); otherwise the failed condition, naming
+        the segment.
+    segment
+        Segment of the failure (``None``: the whole orbit, or none).
+    error_estimate, segment_errors
+        Distance of the BVP's end states from the re-simulation (overall, per segment).
+    status
+        :class:`AdmissibilityStatus`: the condition that failed.
+    guard, margin
+        The guard that fired and the violation's size (continuation locates
+        grazing from it).
+    """
+
+    success: bool
     message: str
     segment: int | None = None
     error_estimate: float = math.nan
     segment_errors: tuple[float, ...] = ()
-    #: ``'duration'``, ``'guard'``, ``'early_event'``, ``'domain'``, ``'sequence'``,
-    #: ``'unfolding'``, ``'simulation'`` or ``''`` (admissible / not checked)
-    kind: str = ""
+    status: AdmissibilityStatus = AdmissibilityStatus.ADMISSIBLE
     guard: str | None = None
     margin: float = math.nan
+
+    @property
+    def admissible(self) -> bool:
+        """Same as :attr:`success`."""
+        return self.success
+
+    @property
+    def kind(self) -> str:
+        """The failed condition as a plain string (``''`` when admissible or not checked)."""
+        if self.status in (AdmissibilityStatus.ADMISSIBLE, AdmissibilityStatus.NOT_CHECKED):
+            return ""
+        return self.status.value
 
 
 @dataclass
@@ -117,7 +186,11 @@ class GaitSolution:
     Attributes
     ----------
     success
-        Converged, residual within tolerance and admissible.
+        Converged, residual within tolerance and admissible (or not checked:
+        ``GaitStatus.NOT_VERIFIED``).
+    status
+        :class:`GaitStatus`; a copy made with ``success=False``
+        (``dataclasses.replace``) gets ``GaitStatus.FAILED``.
     message
         What happened (names the segment and condition on failure).
     z0, q0
@@ -144,7 +217,6 @@ class GaitSolution:
     period: float
     residual: float
     error_estimate: float
-    admissible: bool
     admissibility: Admissibility
     ipopt_status: str
     iterations: int
@@ -153,6 +225,19 @@ class GaitSolution:
     unfolding: float = 0.0
     _floquet: object = field(default=None, repr=False)
     solver: GaitSolver | None = field(default=None, repr=False)
+    status: GaitStatus = GaitStatus.FAILED
+
+    def __post_init__(self) -> None:
+        if bool(self.success) != (self.status in _GAIT_FOUND):
+            if self.success:
+                raise ModelError(f"a GaitSolution with success=True needs a status in "
+                                 f"{[s.value for s in _GAIT_FOUND]}, got {self.status.value}")
+            self.status = GaitStatus.FAILED
+
+    @property
+    def admissible(self) -> bool:
+        """The admissibility verdict (:attr:`admissibility` ``.success``)."""
+        return self.admissibility.success
 
     @property
     def sequence(self) -> tuple[str, ...]:
@@ -168,7 +253,8 @@ class GaitSolution:
 
     @property
     def converged(self) -> bool:
-        return self.ipopt_status in _CONVERGED and self.residual <= self.bvp_tol
+        """IPOPT converged and the residual is within tolerance (admissible or not)."""
+        return ipopt_converged(self.ipopt_status) and self.residual <= self.bvp_tol
 
     bvp_tol: float = 1e-12
 
@@ -195,6 +281,7 @@ class GaitSolution:
         """JSON-ready summary (the ``--json`` object of ``edubot-opt fixed-point``)."""
         d = {
             "success": bool(self.success),
+            "status": self.status.value,
             "message": self.message,
             "model": self.system.name,
             "parameters": self.system.param_dict(self.params),
@@ -223,7 +310,7 @@ class GaitSolution:
 
     def to_json(self, **kw) -> str:
         """Strict JSON (non-finite numbers become ``null``)."""
-        return json.dumps(_finite(self.to_dict()), indent=2, allow_nan=False, **kw)
+        return json.dumps(to_jsonable(self.to_dict()), indent=2, allow_nan=False, **kw)
 
     def report(self, **kw) -> str:
         """Markdown stability report; see :func:`edubot_opt.io.report.stability_report`."""
@@ -231,22 +318,15 @@ class GaitSolution:
 
         return stability_report(self, **kw)
 
+    def _repr_markdown_(self) -> str:
+        """Jupyter display: the stability report without the (slow) simulated confirmation."""
+        return self.report(confirm=False)
+
     def plot(self, ax=None):
         """Plot the orbit's states against time (see :mod:`edubot_opt.viz.gait`)."""
         from edubot_opt.viz.gait import plot_gait
 
         return plot_gait(self, ax=ax)
-
-
-def _finite(obj):
-    """``obj`` with non-finite floats replaced by ``None`` (for strict JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 class GaitSolver:
@@ -258,6 +338,19 @@ class GaitSolver:
         See :class:`~edubot_opt.orbit.transcription.ShootingBVP`.
     options
         :class:`SolveOptions`.
+
+    Attributes
+    ----------
+    bvp
+        The :class:`~edubot_opt.orbit.transcription.ShootingBVP`.
+    solver
+        The CasADi IPOPT solver of the gait NLP.
+    ipopt_options
+        Options the solver was built with (a copy; for related NLPs on the same BVP).
+    cache
+        Objects built for this solver by its users, keyed ``(kind, ...)``:
+        ``('corrector', ...)`` for the arclength correctors of
+        :mod:`edubot_opt.continuation.engine`.
     """
 
     def __init__(
@@ -272,7 +365,8 @@ class GaitSolver:
         self.system = system
         self.options = options or SolveOptions()
         self.bvp = bvp = ShootingBVP(system, sequence, transcription, energy, nodes)
-        nlp = {"x": bvp._w, "p": bvp._P, "f": 0, "g": bvp.g}
+        self.cache = FunctionCache(f"GaitSolver {bvp.schedule.word}")
+        nlp = {"x": bvp.unknowns, "p": bvp.params, "f": 0, "g": bvp.g}
         hess = self.options.hessian
         if hess == "auto":
             hess = "limited-memory" if bvp.g.shape[0] == bvp.layout.size else "exact"
@@ -294,6 +388,11 @@ class GaitSolver:
         }
         self.solver = ca.nlpsol("gait", "ipopt", nlp, self._ipopt_opts)
         self.lbx, self.ubx = bvp.bounds()
+
+    @property
+    def ipopt_options(self) -> dict:
+        """The ``nlpsol`` options of the gait NLP (a deep copy: changing it changes nothing)."""
+        return copy.deepcopy(self._ipopt_opts)
 
     def solve(
         self,
@@ -319,9 +418,27 @@ class GaitSolver:
         stats = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
         g = np.asarray(sol["g"]).ravel()
-        return self._finish(p, P, w, g, stats, elapsed, energy, verify)
+        return self.finish(p, P, w, g, stats, elapsed, energy, verify)
 
-    def _finish(self, p, P, w, g, stats, elapsed, energy, verify) -> GaitSolution:
+    def finish(self, p, P, w, g, stats, elapsed, energy, verify) -> GaitSolution:
+        """Check an IPOPT result of this BVP and make it a :class:`GaitSolution`.
+
+        Parameters
+        ----------
+        p, P
+            Model parameters and NLP parameters of the solve.
+        w, g
+            Decision vector and constraint values IPOPT returned (for another NLP
+            on the same BVP, e.g. a continuation corrector, its BVP part).
+        stats
+            ``solver.stats()`` (``return_status``, ``iter_count``).
+        elapsed
+            Wall-clock seconds of the solve.
+        energy
+            Energy target of a fixed-energy BVP (else ``None``).
+        verify
+            As in :meth:`solve`.
+        """
         bvp, opt = self.bvp, self.options
         parts = bvp.unpack(w)
         resid = float(np.max(np.abs(g))) if len(g) else 0.0
@@ -329,31 +446,37 @@ class GaitSolver:
         iters = int(stats.get("iter_count", -1))
         chart = self.system.function("chart")
         q0 = np.asarray(chart(parts["z0"], p)).ravel()
-        if status not in _CONVERGED:
+        unchecked = AdmissibilityStatus.NOT_CHECKED
+        if not ipopt_converged(status):
             worst = int(np.argmax(np.abs(g))) if len(g) else 0
             msg = (f"IPOPT did not converge ({status}, {iters} iterations); largest violation "
                    f"{resid:.3g} in {bvp.g_labels[worst]}")
-            adm = Admissibility(False, "not checked: not converged")
-            ok = False
+            adm = Admissibility(False, "not checked: not converged", status=unchecked)
+            verdict = GaitStatus.IPOPT_FAILED
         elif resid > opt.tol:
             worst = int(np.argmax(np.abs(g)))
             msg = f"constraint violation {resid:.3g} > {opt.tol:g} in {bvp.g_labels[worst]}"
-            adm = Admissibility(False, "not checked: residual too large")
-            ok = False
+            adm = Admissibility(False, "not checked: residual too large", status=unchecked)
+            verdict = GaitStatus.RESIDUAL_TOO_LARGE
         else:
             if verify == "fast":
                 adm = check_admissibility_fast(self.system, bvp, w, p, opt)
             elif verify:
                 adm = check_admissibility(self.system, bvp, w, p, opt)
             else:
-                adm = Admissibility(True, "not checked (verify=False)")
-            ok = adm.admissible
-            msg = "converged and admissible" if ok else f"inadmissible: {adm.message}"
+                adm = Admissibility(True, "not checked (verify=False)", status=unchecked)
+            if not adm.success:
+                verdict = GaitStatus.INADMISSIBLE
+            elif adm.status is unchecked:
+                verdict = GaitStatus.NOT_VERIFIED
+            else:
+                verdict = GaitStatus.SUCCESS
+            msg = "converged and admissible" if adm.success else f"inadmissible: {adm.message}"
         return GaitSolution(
-            success=ok, message=msg, system=self.system, bvp=bvp, params=p, w=w,
+            success=verdict in _GAIT_FOUND, status=verdict, message=msg, system=self.system, bvp=bvp, params=p, w=w,
             z0=parts["z0"], q0=q0, durations=parts["T"], period=float(np.sum(parts["T"])),
-            residual=resid, error_estimate=adm.error_estimate, admissible=adm.admissible,
-            admissibility=adm, ipopt_status=status, iterations=iters, solve_time=elapsed,
+            residual=resid, error_estimate=adm.error_estimate, admissibility=adm,
+            ipopt_status=status, iterations=iters, solve_time=elapsed,
             energy=energy, unfolding=parts["lam"], bvp_tol=opt.tol, solver=self,
         )
 
@@ -423,7 +546,7 @@ def check_admissibility_fast(
     parts = bvp.unpack(w)
     T = parts["T"]
     P = bvp.nlp_params(p, 0.0 if bvp.energy else None)
-    out = bvp.samples()(w, P)
+    samples = bvp.sample(w, P)
     ends = np.asarray(bvp.ends(w, P)).T
     errs = []
     z0 = parts["z0"]
@@ -438,7 +561,8 @@ def check_admissibility_fast(
             return None
         return Admissibility(False, f"event {k} ({tr.name}) crosses its guard against its "
                              f"direction (rate {rate:.3g})", max(k - 1, 0),
-                             kind="direction", guard=tr.name, margin=tr.direction * rate)
+                             status=AdmissibilityStatus.DIRECTION, guard=tr.name,
+                             margin=tr.direction * rate)
 
     if (bad := wrong_direction(0)) is not None:
         return bad
@@ -447,8 +571,8 @@ def check_admissibility_fast(
         if T[j] <= opt.min_duration:
             return Admissibility(False, f"segment {j} ({m}) has duration {T[j]:.3g} s <= "
                                  f"{opt.min_duration:g} s before {tr.name}", j,
-                                 kind="duration", margin=float(T[j]))
-        X, G, D = (np.asarray(out[4 * j + i]) for i in range(3))
+                                 status=AdmissibilityStatus.DURATION, margin=float(T[j]))
+        X, G, D = samples[j].X, samples[j].G, samples[j].D
         names = [t.name for t in system.transitions_from(m)] + [t.name for t in system.terminals]
         for k, name in enumerate(names):
             # a guard fires where direction * guard goes from <= 0 to > 0; the final
@@ -466,12 +590,13 @@ def check_admissibility_fast(
                 what = "its scheduled event" if name == tr.name else "unscheduled guard"
                 return Admissibility(False, f"segment {j} ({m}): {what} {name} fires inside "
                                      f"the segment (margin {val:.3g})", j,
-                                     kind="early_event" if name == tr.name else "guard",
+                                     status=(AdmissibilityStatus.EARLY_EVENT if name == tr.name
+                                             else AdmissibilityStatus.GUARD),
                                      guard=name, margin=val)
         if D.size and np.min(D) < -opt.domain_tol:
             return Admissibility(False, f"segment {j} ({m}): domain condition violated "
                                  f"({np.min(D):.3g}; e.g. a grounded leg extended)", j,
-                                 kind="domain", margin=float(np.min(D)))
+                                 status=AdmissibilityStatus.DOMAIN, margin=float(np.min(D)))
         if (bad := wrong_direction(j + 1)) is not None:
             return bad
         errs.append(float(np.max(np.abs(X[:, -1] - ends[j]))))
@@ -479,7 +604,7 @@ def check_admissibility_fast(
     if abs(lam) > opt.unfolding_tol:
         return Admissibility(False, f"unfolding parameter {lam:.3g} is not zero "
                              f"(> {opt.unfolding_tol:g}): not an orbit of the conservative flow",
-                             None, math.nan, tuple(errs), kind="unfolding")
+                             None, math.nan, tuple(errs), status=AdmissibilityStatus.UNFOLDING)
     return Admissibility(True, "all segments admissible (fine-grid check)", None,
                          float(max(errs)), tuple(errs))
 
@@ -496,7 +621,7 @@ def check_admissibility(
     distance between its section state and the BVP's is the error estimate.
     """
     fast = check_admissibility_fast(system, bvp, w, p, opt)
-    if not fast.admissible:
+    if not fast.success:
         return fast
     parts = bvp.unpack(w)
     sch = bvp.schedule
@@ -511,7 +636,8 @@ def check_admissibility(
     if sim.status is not SimStatus.COMPLETED or names != list(sch.events):
         return Admissibility(False, f"the adaptive simulation of the orbit follows "
                              f"{' '.join(names)} ({sim.status.value}), not {sch.word}",
-                             None, math.nan, fast.segment_errors, kind="sequence")
+                             None, math.nan, fast.segment_errors,
+                             status=AdmissibilityStatus.SEQUENCE)
     # the simulated events at the scheduled times, states at the BVP's segment ends
     ev = sim.events
     seg_err = tuple(float(np.max(np.abs(ev[j + 1].state_before - ends[j])))
@@ -529,5 +655,5 @@ def check_admissibility(
             if dom_min < -opt.domain_tol:
                 return Admissibility(False, f"segment {j} ({m}): domain condition violated in "
                                      f"the adaptive simulation ({dom_min:.3g})", j,
-                                     kind="domain", margin=dom_min)
+                                     status=AdmissibilityStatus.DOMAIN, margin=dom_min)
     return Admissibility(True, "all segments admissible", None, float(max(seg_err)), seg_err)

@@ -22,20 +22,22 @@ Conservative systems get the standard unfolding: the vector field becomes
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import DOP853
 
+from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem, Transition
+from edubot_opt.sim.tableau import rk_step
 
 __all__ = [
-    "TranscriptionOptions", "Schedule", "ShootingBVP", "GuessTrajectory", "rk_flow",
-    "flow_function", "choose_nodes",
+    "TranscriptionOptions", "Schedule", "ShootingBVP", "GuessTrajectory", "SegmentSamples",
+    "rk_flow", "flow_function", "choose_nodes",
 ]
 
 
@@ -79,7 +81,6 @@ def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False
 
     With ``keep=True`` the output is the ``nx x (steps + 1)`` matrix of all step states.
     """
-    A, B, C = DOP853.A, DOP853.B, DOP853.C
     x0 = ca.SX.sym("x0", nx)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", npar)
@@ -87,14 +88,7 @@ def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False
     x = x0
     kept = [x0]
     for _ in range(steps):
-        k = []
-        for i in range(len(C)):
-            xi = x
-            for j in range(i):
-                if A[i, j] != 0.0:
-                    xi = xi + h * A[i, j] * k[j]
-            k.append(rhs(xi, p))
-        x = x + h * sum(B[i] * k[i] for i in range(len(B)) if B[i] != 0.0)
+        x = rk_step(rhs, x, p, h, "dop853")
         kept.append(x)
     out = ca.horzcat(*kept) if keep else x
     return ca.Function("rk_flow", [x0, T, p], [out], ["x0", "T", "p"], ["xf"])
@@ -103,17 +97,21 @@ def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False
 def flow_function(
     system: HybridSystem, mode: str, steps: int, energy: str | None = None, keep: bool = False
 ):
-    """Cached ``F(x0, T, [p; lam]) -> x(T)`` of ``mode`` (``lam`` unfolds ``energy``)."""
-    key = ("rk_flow", mode, steps, energy, keep)
-    if key not in system._cache:
+    """``F(x0, T, [p; lam]) -> x(T)`` of ``mode`` (``lam`` unfolds ``energy``).
+
+    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``.
+    """
+
+    def build() -> ca.Function:
         x, p = system.x, system.p
         lam = ca.SX.sym("lam")
         f = system.modes[mode].rhs
         if energy is not None:
             f = f + lam * ca.gradient(system.modes[mode].outputs[energy], x)
         rhs = ca.Function("rhs", [x, ca.vertcat(p, lam)], [f])
-        system._cache[key] = rk_flow(rhs, system.nx, system.np + 1, steps, keep)
-    return system._cache[key]
+        return rk_flow(rhs, system.nx, system.np + 1, steps, keep)
+
+    return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
 
 
 @dataclass(frozen=True)
@@ -285,6 +283,33 @@ def closing_word(system: HybridSystem, word: Sequence[str], closing: str):
     return None
 
 
+@dataclass(frozen=True)
+class SegmentSamples:
+    """One segment of an orbit sampled on a fine RK grid (see :meth:`ShootingBVP.sample`).
+
+    Attributes
+    ----------
+    segment, mode
+        Segment index and its mode.
+    X
+        States, ``nx x n`` (columns are the samples, the segment's end last).
+    G
+        ``direction * guard`` of every transition of the mode, then every
+        terminal condition (rows), at the samples.
+    D
+        The mode's domain expressions at the samples (``>= 0`` where admissible).
+    Y
+        The model's outputs (:attr:`HybridSystem.output_names` order) at the samples.
+    """
+
+    segment: int
+    mode: str
+    X: np.ndarray
+    G: np.ndarray
+    D: np.ndarray
+    Y: np.ndarray
+
+
 class _Layout:
     """Named slices of the decision vector (one structure; never slice by hand).
 
@@ -341,6 +366,20 @@ class ShootingBVP:
         Name of an output that the flow conserves; poses the orbit at a given
         energy with an unfolding parameter (conservative models).
 
+    Attributes
+    ----------
+    unknowns, params
+        The CasADi ``MX`` symbols of the decision vector ``w`` (see :attr:`layout`)
+        and of the NLP parameters ``P``; :attr:`g`, :attr:`residual` and
+        :attr:`ends` are expressions and functions of them.
+    flows
+        ``{mode: F(x0, T, [p; lam]) -> x(T)}``, the shooting flow of each mode.
+    cache
+        Functions derived from this BVP, keyed ``('samples', oversample)``,
+        ``('open_sensitivities',)``, ``('floquet',)`` (sensitivity functions of
+        :mod:`edubot_opt.orbit.floquet`), ``('return_jacobian',)`` and
+        ``('design_nlp', ...)`` (:mod:`edubot_opt.study.design`).
+
     Notes
     -----
     NLP parameters are ``P = [p; E_target]`` (``E_target`` only with ``energy``),
@@ -371,6 +410,7 @@ class ShootingBVP:
         self.n_params = system.np + (1 if energy else 0)
 
         x, p = system.x, system.p
+        self.cache = FunctionCache(f"ShootingBVP {sch.word}")
         self._flows = {m: flow_function(system, m, opt.steps_per_node, energy)
                        for m in sorted(set(sch.modes))}
 
@@ -420,25 +460,92 @@ class ShootingBVP:
             )  # pragma: no cover
         self.residual = ca.Function("residual", [w, P], [self.g], ["w", "P"], ["g"])
         self.ends = ca.Function("ends", [w, P], [ca.horzcat(*ends)], ["w", "P"], ["xe"])
-        self._samples = None
+
+    # ------------------------------------------------------- public symbols
+    @property
+    def unknowns(self) -> ca.MX:
+        """Symbol of the decision vector ``w`` (``layout.size`` entries)."""
+        return self._w
+
+    @property
+    def params(self) -> ca.MX:
+        """Symbol of the NLP parameters ``P = [p; E_target]``."""
+        return self._P
+
+    @property
+    def flows(self) -> Mapping[str, ca.Function]:
+        """Shooting flow ``F(x0, T, [p; lam]) -> x(T)`` of each mode of the schedule."""
+        return MappingProxyType(self._flows)
+
+    @property
+    def n_open(self) -> int:
+        """Rows of :attr:`g` before the closing condition (the open shooting problem)."""
+        return sum(self.layout.nodes) * self.layout.nx + self.layout.n_seg
+
+    def open_sensitivities(self) -> ca.Function:
+        """``(w, P) -> (G_w, G_P, q_w, q_P)``: Jacobians of the open shooting problem.
+
+        ``G`` are the rows of :attr:`g` before the closing condition (every
+        continuity, reset and guard row: they determine durations and nodes from
+        ``z0`` and ``P``), ``q`` the chart coordinates of the closing map of the
+        end state (``chart(S x_end)``, or ``chart(x_end)`` for periodic closing):
+        the return map, differentiated by the implicit-function theorem in
+        :func:`edubot_opt.orbit.floquet.return_map_sensitivities`. Cached.
+        """
+        return self.cache.get(("open_sensitivities",), self._build_open_sensitivities)
+
+    def _build_open_sensitivities(self) -> ca.Function:
+        sys_, w, P = self.system, self._w, self._P
+        pm = P[: sys_.np]
+        g_open = self.g[: self.n_open]
+        x_end = self.ends(w, P)[:, -1]
+        if self.options.closing == "symmetry":
+            x_end = sys_.function("symmetry")(x_end, pm)
+        q_next = sys_.function("chart")(x_end, pm)
+        return ca.Function("open_sensitivities", [w, P],
+                           [ca.jacobian(g_open, w), ca.jacobian(g_open, P),
+                            ca.jacobian(q_next, w), ca.jacobian(q_next, P)],
+                           ["w", "P"], ["G_w", "G_P", "q_w", "q_P"])
 
     def samples(self, oversample: int = 4) -> ca.Function:
-        """``(w, P) -> [X_0, G_0, D_0, Y_0, X_1, ...]``: the orbit on a fine grid.
+        """``(w, P) -> X_0, G_0, D_0, Y_0, X_1, ...``: the orbit on a fine grid (named outputs).
 
-        Per segment: states ``X_j`` (``nx x n``) from a flow with ``oversample``
+        Per segment ``j``: states ``X_j`` (``nx x n``) from a flow with ``oversample``
         times the BVP's steps (so ``X_j[:, -1]`` differs from the BVP's end
         state by about the BVP's discretisation error), ``direction * guard``
         of every transition and terminal of the mode (``G_j``), the mode's
         domain expressions (``D_j``) and outputs (``Y_j``) at the same samples.
-        One CasADi call checks a whole orbit.
+        One CasADi call checks a whole orbit; :meth:`sample` returns the values
+        by segment and name.
         """
-        if self._samples is not None and self._samples[0] == oversample:
-            return self._samples[1]
+        return self.cache.get(("samples", oversample), lambda: self._build_samples(oversample))
+
+    def sample(self, w, P, oversample: int = 4) -> tuple[SegmentSamples, ...]:
+        """The orbit ``w`` at NLP parameters ``P`` on a fine grid, segment by segment.
+
+        Parameters
+        ----------
+        w, P
+            Decision vector and NLP parameters (:meth:`nlp_params`).
+        oversample
+            RK steps of the samples per BVP step.
+
+        Returns
+        -------
+        tuple of SegmentSamples
+            One per segment, with ``X``, ``G``, ``D`` and ``Y`` as arrays.
+        """
+        out = self.samples(oversample)(w=w, P=P)
+        return tuple(
+            SegmentSamples(j, m, *(np.asarray(out[f"{q}_{j}"]) for q in ("X", "G", "D", "Y")))
+            for j, m in enumerate(self.schedule.modes))
+
+    def _build_samples(self, oversample: int) -> ca.Function:
         system, sch, L = self.system, self.schedule, self.layout
         w, P = self._w, self._P
         pm = P[: system.np]
         pl = ca.vertcat(pm, L.lam(w))
-        outs = []
+        outs, names = [], []
         for j, m in enumerate(sch.modes):
             F = flow_function(system, m, self.options.steps_per_node * oversample, self.energy,
                               keep=True)
@@ -458,9 +565,8 @@ class ShootingBVP:
                                 else ca.SX(0, 1)])
             G, D, Y = gfun.map(n)(X, ca.repmat(pm, 1, n))
             outs += [X, G, D, Y]
-        f = ca.Function("samples", [w, P], outs)
-        self._samples = (oversample, f)
-        return f
+            names += [f"X_{j}", f"G_{j}", f"D_{j}", f"Y_{j}"]
+        return ca.Function("samples", [w, P], outs, ["w", "P"], names)
 
     # ------------------------------------------------------------ helpers
     @property

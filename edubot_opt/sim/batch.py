@@ -83,11 +83,11 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import DOP853
 
 from edubot_opt.core.errors import ModelError, OptionError
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.sim.tableau import tableau as _tableau
 
 __all__ = ["BatchStatus", "BatchResult", "BatchReturnMap", "cache_dir", "rk_step_expr"]
 
@@ -152,14 +152,6 @@ class BatchResult:
     def no_return(self) -> np.ndarray:
         """``(n,)`` bool: no section crossing within ``t_max`` (or the step budget)."""
         return np.isin(self.status, (BatchStatus.TIME_LIMIT, BatchStatus.RUNNING))
-
-
-def _tableau(method: str):
-    if method == "dop853":
-        return np.asarray(DOP853.A), np.asarray(DOP853.B), np.asarray(DOP853.C)
-    A = np.zeros((4, 4))
-    A[1, 0], A[2, 1], A[3, 2] = 0.5, 0.5, 1.0
-    return A, np.array([1, 2, 2, 1]) / 6.0, np.array([0, 0.5, 0.5, 1.0])
 
 
 def rk_step_expr(rhs: ca.Function, x: ca.SX, p: ca.SX, h: ca.SX, method: str = "dop853"):

@@ -198,10 +198,7 @@ class _Compiled:
 
 def compiled(system: HybridSystem, mode: str) -> _Compiled:
     """Cached fast evaluators of ``mode`` (shared by simulations of the same system)."""
-    key = ("_compiled", mode)
-    if key not in system._cache:
-        system._cache[key] = _Compiled(system, mode)
-    return system._cache[key]  # type: ignore[return-value]
+    return system.cache.get(("compiled", mode), lambda: _Compiled(system, mode))
 
 
 def _event_functions(

@@ -48,7 +48,6 @@ import argparse
 import json
 import math
 import time
-import weakref
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
@@ -58,7 +57,9 @@ import numpy as np
 import scipy.linalg
 
 from edubot_opt.core.errors import ModelError, OptionError, ParameterError
+from edubot_opt.core.jsonio import multipliers_json
 from edubot_opt.model.hybrid import HybridSystem, Parameter, Symmetry
+from edubot_opt.orbit.floquet import return_map_sensitivities
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions
 
@@ -308,40 +309,13 @@ class Linearization:
             "B": self.B.tolist(),
             "sequence": list(self.sequence),
             "period": self.period,
-            "open_loop_multipliers": _mults_json(self.open_loop_multipliers),
+            "open_loop_multipliers": multipliers_json(self.open_loop_multipliers),
         }
         if self.energy is not None:
             d.update({"energy": self.energy_value, "A_energy_level": self.A_reduced.tolist(),
                       "B_energy_level": self.B_reduced.tolist(),
                       "energy_leak": self.energy_leak})
         return d
-
-
-def _mults_json(m) -> list[dict]:
-    return [{"re": float(v.real), "im": float(v.imag), "abs": float(abs(v))} for v in m]
-
-
-_LIN_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _lin_functions(bvp) -> ca.Function:
-    """``(w, P) -> [dG/dw, dG/dP, dq+/dw, dq+/dP]`` of the open BVP (cached per BVP)."""
-    f = _LIN_CACHE.get(bvp)
-    if f is not None:
-        return f
-    sys_, L = bvp.system, bvp.layout
-    w, P = bvp._w, bvp._P
-    pm = P[: sys_.np]
-    n_open = sum(L.nodes) * L.nx + L.n_seg  # rows before the closing condition
-    g_open = bvp.g[:n_open]
-    x_end = bvp.ends(w, P)[:, -1]
-    if bvp.options.closing == "symmetry":
-        x_end = sys_.function("symmetry")(x_end, pm)
-    q_next = sys_.function("chart")(x_end, pm)
-    f = ca.Function("lin", [w, P], [ca.jacobian(g_open, w), ca.jacobian(g_open, P),
-                                    ca.jacobian(q_next, w), ca.jacobian(q_next, P)])
-    _LIN_CACHE[bvp] = f
-    return f
 
 
 def linearize(sol, inputs: Sequence[str] = ("u1", "u2")) -> Linearization:
@@ -376,6 +350,7 @@ def linearize(sol, inputs: Sequence[str] = ("u1", "u2")) -> Linearization:
         A = q+_z0 lift_q + q+_v dv/dq,
         B = q+_z0 lift_u + q+_v dv/du + q+_u.
 
+    Computed by :func:`edubot_opt.orbit.floquet.return_map_sensitivities`;
     ``A`` equals :func:`edubot_opt.orbit.floquet.ift_jacobian` (and the saltation
     Jacobian of :meth:`GaitSolution.floquet` to the discretisation error).
     """
@@ -389,24 +364,11 @@ def linearize(sol, inputs: Sequence[str] = ("u1", "u2")) -> Linearization:
     for name in inputs:
         system.parameter(name)  # raises ParameterError with the valid names
         idx.append(system.parameter_names.index(name))
-    L, p = bvp.layout, np.asarray(sol.params, float)
-    P = bvp.nlp_params(p, sol.energy if bvp.energy else None)
-    Gw, GP, Qw, QP = (np.asarray(m) for m in _lin_functions(bvp)(sol.w, P))
-    cols_z0 = np.arange(L.i_z0.start, L.i_z0.stop)
-    cols_v = np.arange(L.i_T.start, L.i_X.stop)
+    p = np.asarray(sol.params, float)
     sec = system.require_section()
     q0 = np.asarray(sol.q0, float)
-    lift_jac = ca.Function("dlift", [sec.q, system.p],
-                           [ca.jacobian(sec.lift, sec.q), ca.jacobian(sec.lift, system.p)])
-    Lq, Lp = (np.asarray(m) for m in lift_jac(q0, p))
-    Lu = Lp[:, idx]
-    Gv, Gz = Gw[:, cols_v], Gw[:, cols_z0]
-    rhs = np.hstack([Gz @ Lq, Gz @ Lu + GP[:, idx]])
-    dv = -np.linalg.solve(Gv, rhs)
+    A, B = return_map_sensitivities(sol, idx)
     d = len(q0)
-    Qz, Qv = Qw[:, cols_z0], Qw[:, cols_v]
-    A = Qz @ Lq + Qv @ dv[:, :d]
-    B = Qz @ Lu + Qv @ dv[:, d:] + QP[:, idx]
 
     energy_fun = gE = None
     e_val = None
@@ -523,15 +485,15 @@ class Controller:
             "inputs": list(self.inputs),
             "gain": self.K.tolist(),
             "gain_energy_level": self.K_reduced.tolist(),
-            "open_loop_multipliers": _mults_json(self.open_loop_multipliers),
-            "closed_loop_multipliers": _mults_json(self.closed_loop_multipliers),
+            "open_loop_multipliers": multipliers_json(self.open_loop_multipliers),
+            "closed_loop_multipliers": multipliers_json(self.closed_loop_multipliers),
             "closed_loop_spectral_radius": self.spectral_radius,
             "stable": bool(self.stable),
         }
         if self.Q is not None:
             d.update({"Q": self.Q.tolist(), "R": self.R.tolist()})
         if self.poles is not None:
-            d["poles"] = _mults_json(self.poles)
+            d["poles"] = multipliers_json(self.poles)
         return d
 
 
@@ -659,8 +621,14 @@ class ClosedLoopResult:
     elapsed: float
 
     @property
-    def converged(self) -> bool:
+    def success(self) -> bool:
+        """The run converged to the gait (:attr:`status` is ``CONVERGED``)."""
         return self.status is ClosedLoopStatus.CONVERGED
+
+    @property
+    def converged(self) -> bool:
+        """Same as :attr:`success`."""
+        return self.success
 
     @property
     def returns(self) -> int:
@@ -669,6 +637,7 @@ class ClosedLoopResult:
     def to_dict(self) -> dict:
         return {
             "closed_loop": self.closed_loop,
+            "success": self.success,
             "status": self.status.value,
             "message": self.message,
             "returns": self.returns,

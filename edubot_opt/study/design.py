@@ -58,34 +58,35 @@ import argparse
 import json
 import math
 import time
-import weakref
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from enum import Enum
 
 import casadi as ca
 import numpy as np
 
 from edubot_opt.core.errors import ModelError, OptionError, ParameterError
+from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 from edubot_opt.core.options import check_choice, check_range
-from edubot_opt.orbit.solve import GaitSolution, GaitSolver, SolveOptions
+from edubot_opt.orbit.floquet import saltation_product
+from edubot_opt.orbit.solve import GaitSolution, GaitSolver, SolveOptions, ipopt_converged
 from edubot_opt.orbit.transcription import ShootingBVP, flow_function
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions
 
 __all__ = [
     "symbolic_return_jacobian", "characteristic_polynomial", "schur_cohn_conditions",
-    "DesignProblem", "DesignOptions", "Verification", "DesignResult", "optimize_design",
+    "DesignProblem", "DesignOptions", "Verification", "VerificationStatus", "DesignResult",
+    "DesignStatus", "optimize_design",
     "add_design_parser", "design_main",
 ]
 
 OBJECTIVES = ("max-roll", "fit", "none")
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_JAC_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 # ============================================================ symbolic pieces
-def _phi_general(bvp: ShootingBVP) -> Callable:
-    """Flow Jacobians ``(mode, x0, dt, pl) -> d flow / d x0`` (symbolic in all parameters)."""
+def _flow_jacobians(bvp: ShootingBVP) -> dict:
+    """``{mode: (x0, dt, [p; lam]) -> d flow / d x0}`` (symbolic in all parameters)."""
     sys_ = bvp.system
     x0s, Ts, pls = ca.SX.sym("x0", sys_.nx), ca.SX.sym("T"), ca.SX.sym("pl", sys_.np + 1)
     phi = {}
@@ -93,72 +94,33 @@ def _phi_general(bvp: ShootingBVP) -> Callable:
         F = flow_function(sys_, m, bvp.options.steps_per_node, bvp.energy)
         phi[m] = ca.Function(f"phi_{len(phi)}", [x0s, Ts, pls],
                              [ca.jacobian(F(x0s, Ts, pls), x0s)])
-    return lambda m, x0, dt, pl: phi[m](x0, dt, pl)
-
-
-def _jacobian_expr(bvp: ShootingBVP, w, P, phi: Callable):
-    """Symbolic chart Jacobian of the return map (see :func:`symbolic_return_jacobian`)."""
-    sys_, sch, L = bvp.system, bvp.schedule, bvp.layout
-    x, p = sys_.x, sys_.p
-    pm = P[: sys_.np]
-    pl = ca.vertcat(pm, L.lam(w))
-    rhs = {m: sys_.function("rhs", m) for m in sys_.modes}
-
-    def event_fun(tr):
-        r = x if tr.reset is None else tr.reset
-        return ca.Function("ev", [x, p], [ca.jacobian(r, x), ca.gradient(tr.guard, x), r])
-
-    def xi(tr, xm):
-        Rx, dg, xp = event_fun(tr)(xm, pm)
-        fm = rhs[tr.source](xm, pm)
-        fp = rhs[tr.target](xp, pm)
-        return Rx + ca.mtimes(fp - ca.mtimes(Rx, fm), dg.T) / ca.dot(dg, fm)
-
-    z0 = L.z0(w)
-    T = L.T(w)
-    ends = bvp.ends(w, P)
-    M = xi(sch.transitions[0], z0)
-    for j, m in enumerate(sch.modes):
-        K = L.nodes[j]
-        for k in range(K):
-            M = ca.mtimes(phi(m, L.X(w, j, k), T[j] / K, pl), M)
-        if j + 1 < sch.n_segments:
-            M = ca.mtimes(xi(sch.transitions[j + 1], ends[:, j]), M)
-    last = sch.transitions[-1]
-    x_end = ends[:, -1]
-    sec = sys_.require_section()
-    if bvp.options.closing == "symmetry":
-        Sx = ca.Function("sj", [x, p], [ca.jacobian(sec.symmetry.state_map, x)])(x_end, pm)
-    else:
-        Sx = ca.DM.eye(sys_.nx)
-    _, dg, _ = event_fun(last)(x_end, pm)
-    f_end = rhs[last.source](x_end, pm)
-    Pi = ca.DM.eye(sys_.nx) - ca.mtimes(f_end, dg.T) / ca.dot(dg, f_end)
-    q0 = sys_.function("chart")(z0, pm)
-    Dlift = ca.Function("dl", [sec.q, p], [ca.jacobian(sec.lift, sec.q)])(q0, pm)
-    Dchart = ca.Function("dc", [x, p], [ca.jacobian(sec.chart, x)])(z0, pm)
-    return ca.mtimes([Dchart, Sx, Pi, M, Dlift])
+    return phi
 
 
 def symbolic_return_jacobian(bvp: ShootingBVP) -> ca.Function:
     """``(w, P) -> J``: the return-map Jacobian in chart coordinates, symbolically.
 
-    The same product as :func:`edubot_opt.orbit.floquet.floquet_from_solution`,
+    The product of :func:`edubot_opt.orbit.floquet.saltation_product` (the same
+    code as the numeric multipliers of
+    :func:`~edubot_opt.orbit.floquet.floquet_from_solution`),
 
         J = Dchart S Pi Phi_{m-1} Xi_{m-1} ... Xi_1 Phi_0 Xi_0 Dlift,
 
     with ``Phi_j`` products of ``ca.jacobian`` of the shooting flows at the
     nodes, ``Xi`` the saltation matrices ``R_x + (f+ - R_x f-) dg^T / (dg . f-)``,
     ``Pi`` the projection along the flow onto the last guard and ``S`` the
-    symmetry (identity for periodic closing). Cached per BVP.
+    symmetry (identity for periodic closing). Kept in ``bvp.cache`` under
+    ``('return_jacobian',)``.
     """
-    f = _JAC_CACHE.get(bvp)
-    if f is not None:
-        return f
-    J = _jacobian_expr(bvp, bvp._w, bvp._P, _phi_general(bvp))
-    f = ca.Function("return_jacobian", [bvp._w, bvp._P], [J], ["w", "P"], ["J"])
-    _JAC_CACHE[bvp] = f
-    return f
+
+    def build() -> ca.Function:
+        w, P = bvp.unknowns, bvp.params
+        phi = _flow_jacobians(bvp)
+        pl = ca.vertcat(P[: bvp.system.np], bvp.layout.lam(w))
+        J = saltation_product(bvp, w, P, lambda m, x0, dt: phi[m](x0, dt, pl)).jacobian
+        return ca.Function("return_jacobian", [w, P], [J], ["w", "P"], ["J"])
+
+    return bvp.cache.get(("return_jacobian",), build)
 
 
 def characteristic_polynomial(A) -> list:
@@ -348,14 +310,29 @@ class DesignOptions:
         check_range(o, "return_tol", self.return_tol, 0.0, 1.0)
 
 
+class VerificationStatus(str, Enum):
+    """Which check of :func:`verify_design` decided (:attr:`Verification.status`)."""
+
+    VERIFIED = "verified"  #: every check passed
+    NOT_SOLVED = "not_solved"  #: the gait re-solved at the optimum is no gait
+    SPECTRAL_RADIUS = "spectral_radius"  #: the re-solved multipliers exceed ``rho_max``
+    SECTION = "section"  #: a prescribed section coordinate is missed
+    NO_RETURN = "no_return"  #: the forward simulation does not return to the section
+    SEQUENCE = "sequence"  #: the forward simulation follows another event sequence
+    RETURN_ERROR = "return_error"  #: the forward simulation returns too far away
+    EPIGRAPH = "epigraph"  #: the epigraph variable is not the maximum roll (not a minimum)
+
+
 @dataclass(frozen=True)
 class Verification:
     """Independent check of a design optimum.
 
     Attributes
     ----------
-    passed, message
+    success, message
         All checks passed; otherwise the first failed check.
+    status
+        :class:`VerificationStatus`: the check that decided.
     solved
         The gait re-solved by :class:`GaitSolver` at the optimal parameters is
         converged and admissible.
@@ -373,9 +350,10 @@ class Verification:
         ``'max-roll'``, the weighted squares for ``'fit'``, 0 for ``'none'``).
     """
 
-    passed: bool
+    success: bool
     message: str
     solved: bool
+    status: VerificationStatus = VerificationStatus.VERIFIED
     spectral_radius: float = math.nan
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
     section_errors: Mapping[str, float] = field(default_factory=dict)
@@ -385,22 +363,33 @@ class Verification:
     objective: float = math.nan
     solution: GaitSolution | None = field(default=None, repr=False, compare=False)
 
+    @property
+    def passed(self) -> bool:
+        """Same as :attr:`success`."""
+        return self.success
+
     def to_dict(self) -> dict:
-        return {
-            "passed": self.passed, "message": self.message, "solved": self.solved,
-            "spectral_radius": _num(self.spectral_radius),
-            "multipliers": [{"re": float(m.real), "im": float(m.imag), "abs": float(abs(m))}
-                            for m in self.multipliers],
-            "section_errors": {k: _num(v) for k, v in self.section_errors.items()},
-            "return_error": _num(self.return_error),
+        """JSON-ready summary (non-finite numbers as ``None``)."""
+        return to_jsonable({
+            "passed": self.success, "success": self.success, "status": self.status,
+            "message": self.message, "solved": self.solved,
+            "spectral_radius": float(self.spectral_radius),
+            "multipliers": multipliers_json(self.multipliers),
+            "section_errors": {k: float(v) for k, v in self.section_errors.items()},
+            "return_error": float(self.return_error),
             "return_events": list(self.return_events),
-            "max_roll": _num(self.max_roll),
-            "objective": _num(self.objective),
-        }
+            "max_roll": float(self.max_roll),
+            "objective": float(self.objective),
+        })
 
 
-def _num(v: float):
-    return float(v) if math.isfinite(v) else None
+class DesignStatus(str, Enum):
+    """How :func:`optimize_design` ended (:attr:`DesignResult.status`)."""
+
+    SUCCESS = "success"  #: IPOPT converged and the optimum passed the verification
+    INFEASIBLE = "infeasible"  #: the design constraints cannot all hold near the start
+    NOT_SOLVED = "not_solved"  #: IPOPT stopped without a solution (iterations, restoration)
+    NOT_VERIFIED = "not_verified"  #: IPOPT converged, the optimum failed a verification check
 
 
 @dataclass(frozen=True)
@@ -409,9 +398,11 @@ class DesignResult:
 
     Attributes
     ----------
-    success, message
+    status, message
+        :class:`DesignStatus` and what happened.
+    success
         IPOPT converged *and* the optimum passed :class:`Verification`.
-    status, iterations, solve_time, build_time
+    ipopt_status, iterations, solve_time, build_time
         IPOPT return status, iterations and wall-clock seconds.
     params, free
         Optimal parameters (all, and the free ones by name).
@@ -429,17 +420,18 @@ class DesignResult:
     verification
         :class:`Verification` (``None`` if IPOPT did not converge).
     infeasible
-        The feasibility phase (minimum of an elastic slack ``s >= 0`` on the
-        design constraints, the gait BVP and the domain conditions kept exact)
-        ended with ``s > feasibility_tol`` or IPOPT detected infeasibility:
-        no design within the bounds meets the constraints (a local statement).
+        ``status is DesignStatus.INFEASIBLE``: the feasibility phase (minimum of
+        an elastic slack ``s >= 0`` on the design constraints, the gait BVP and
+        the domain conditions kept exact) ended with ``s > feasibility_tol`` or
+        IPOPT detected infeasibility: no design within the bounds meets the
+        constraints (a local statement).
     phase1
         ``(IPOPT status, iterations, slack)`` of the feasibility phase.
     """
 
-    success: bool
+    status: DesignStatus
     message: str
-    status: str
+    ipopt_status: str
     iterations: int
     solve_time: float
     build_time: float
@@ -453,8 +445,17 @@ class DesignResult:
     problem: DesignProblem
     active_bounds: tuple[str, ...] = ()
     verification: Verification | None = None
-    infeasible: bool = False
     phase1: tuple[str, int, float] = ("", 0, math.nan)
+
+    @property
+    def success(self) -> bool:
+        """IPOPT converged and the optimum passed the verification."""
+        return self.status is DesignStatus.SUCCESS
+
+    @property
+    def infeasible(self) -> bool:
+        """No design within the bounds meets the constraints (see the class docstring)."""
+        return self.status is DesignStatus.INFEASIBLE
 
     @property
     def solution(self) -> GaitSolution | None:
@@ -462,20 +463,22 @@ class DesignResult:
         return None if self.verification is None else self.verification.solution
 
     def to_dict(self) -> dict:
-        return {
-            "success": self.success, "message": self.message, "ipopt_status": self.status,
+        """JSON-ready summary (non-finite numbers as ``None``)."""
+        return to_jsonable({
+            "success": self.success, "status": self.status, "message": self.message,
+            "ipopt_status": self.ipopt_status,
             "iterations": self.iterations, "solve_time": self.solve_time,
             "build_time": self.build_time, "free": self.free, "parameters": self.params,
-            "objective": self.problem.objective, "objective_value": _num(self.objective),
-            "rho_max": self.problem.rho_max, "spectral_radius": _num(self.spectral_radius),
-            "constraint_violation": _num(self.constraint_violation),
+            "objective": self.problem.objective, "objective_value": float(self.objective),
+            "rho_max": self.problem.rho_max, "spectral_radius": float(self.spectral_radius),
+            "constraint_violation": float(self.constraint_violation),
             "section": [float(v) for v in self.q0],
             "active_bounds": list(self.active_bounds),
             "infeasible": self.infeasible,
             "feasibility_phase": {"ipopt_status": self.phase1[0], "iterations": self.phase1[1],
-                                  "slack": _num(self.phase1[2])},
+                                  "slack": float(self.phase1[2])},
             "verification": None if self.verification is None else self.verification.to_dict(),
-        }
+        })
 
 
 # ================================================================ the solver
@@ -573,7 +576,8 @@ class _DesignNLP:
             phi[m] = ca.Function(f"phi_{len(phi)}", [x0s, Ts, ths, lams],
                                  [ca.jacobian(F(x0s, Ts, pl_sx), x0s)])
         lam = L.lam(w)
-        Jexpr = _jacobian_expr(bvp, w, Pexpr, lambda m, x0, dt, _pl: phi[m](x0, dt, theta, lam))
+        Jexpr = saltation_product(bvp, w, Pexpr,
+                                  lambda m, x0, dt: phi[m](x0, dt, theta, lam)).jacobian
         self.jac = ca.Function("J", [w, theta], [Jexpr])
         self.n_schur = 0
         if problem.rho_max is not None:
@@ -663,7 +667,6 @@ class _DesignNLP:
         self.build_time = time.perf_counter() - t0
 
 
-_NLP_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: weight of the (scaled) objective in the feasibility phase: small, but it keeps the
 #: epigraph variable from drifting away under the barrier terms
 _PHASE1_WEIGHT = 1e-6
@@ -722,7 +725,8 @@ def optimize_design(
     -----
     The NLP is built once per problem structure (free parameters, objective,
     radius bound on or off, prescribed coordinate names, number of data rows,
-    fixed parameter values) and BVP, and cached: ``rho_max``, targets, data,
+    fixed parameter values) and BVP, and kept in ``bvp.cache`` under
+    ``('design_nlp', structure...)``: ``rho_max``, targets, data,
     weights and bounds are values, so related problems are solved without a
     rebuild (``build_time`` is 0 then).
     """
@@ -749,14 +753,11 @@ def optimize_design(
         if wts.shape != (d,) or np.any(wts < 0) or not np.all(np.isfinite(wts)):
             raise OptionError(f"weights must be {d} finite values >= 0, got {wts}")
     P0 = bvp.nlp_params(start.params, start.energy if bvp.energy else None)
-    key = (tuple(idx), problem.objective, problem.rho_max is not None, tuple(problem.section),
-           len(data), problem.roll_state, P0.tobytes(), opt)
-    cache = _NLP_CACHE.setdefault(bvp, {})
-    build_time = 0.0
-    if key not in cache:
-        cache[key] = _DesignNLP(start, idx, problem, len(data), opt)
-        build_time = cache[key].build_time
-    nlp = cache[key]
+    key = ("design_nlp", tuple(idx), problem.objective, problem.rho_max is not None,
+           tuple(problem.section), len(data), problem.roll_state, P0.tobytes(), opt)
+    built = key not in bvp.cache
+    nlp = bvp.cache.get(key, lambda: _DesignNLP(start, idx, problem, len(data), opt))
+    build_time = nlp.build_time if built else 0.0
     pp = np.concatenate([[problem.rho_max if problem.rho_max is not None else 1.0],
                          [float(v) for v in problem.section.values()], data.ravel(), wts,
                          [_PHASE1_WEIGHT, 1.0]])
@@ -785,7 +786,7 @@ def optimize_design(
     x1 = np.asarray(res1["x"]).ravel()
     slack = float(x1[-1])
     phase1 = (status1, it1, slack)
-    if status1 in _CONVERGED and slack <= opt.feasibility_tol:
+    if ipopt_converged(status1) and slack <= opt.feasibility_tol:
         # phase 2: the objective with the slack fixed at 0, from the start gait (the local
         # optimum nearest to it); from the feasible point of phase 1 if that fails
         pp[-2:] = [1.0, 0.0]
@@ -793,7 +794,7 @@ def optimize_design(
         x0[-1] = x1[-1] = 0.0
         res = nlp.solver(x0=x0, p=pp, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
         stats = nlp.solver.stats()
-        if str(stats.get("return_status")) not in _CONVERGED:
+        if not ipopt_converged(stats.get("return_status")):
             res = nlp.solver(x0=x1, p=pp, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
             stats = nlp.solver.stats()
     else:
@@ -820,38 +821,41 @@ def optimize_design(
     at_bound += [f"{n} {'lower' if v <= lo + 1e-9 * max(1, abs(lo)) else 'upper'}"
                  for n, v, lo, hi in zip(problem.free, th_opt, lb_t, ub_t, strict=True)
                  if v <= lo + 1e-9 * max(1, abs(lo)) or v >= hi - 1e-9 * max(1, abs(hi))]
-    common = dict(status=status, iterations=iters, solve_time=solve_time,
+    common = dict(ipopt_status=status, iterations=iters, solve_time=solve_time,
                   build_time=build_time, params=system.param_dict(p_opt),
                   free=dict(zip(problem.free, map(float, th_opt), strict=True)),
                   objective=objective, spectral_radius=rho, constraint_violation=viol,
                   w=w_opt, q0=q0_opt, problem=problem, active_bounds=tuple(at_bound),
                   phase1=phase1)
     if res is res1:  # phase 1 decided
-        if status1 == "Infeasible_Problem_Detected" or (status1 in _CONVERGED
+        if status1 == "Infeasible_Problem_Detected" or (ipopt_converged(status1)
                                                          and slack > opt.feasibility_tol):
             what = _violated(system, problem, w_opt[L.i_z0], q0_opt, rho)
-            return DesignResult(False, f"infeasible: the design constraints cannot all hold "
-                                f"near the start within the bounds (feasibility phase: IPOPT "
-                                f"{status1}, smallest violation {sl:.3g}{what})",
-                                infeasible=True, **common)
-        return DesignResult(False, f"not solved: feasibility phase IPOPT {status1} after "
-                            f"{it1} iterations (violation {sl:.3g})", **common)
-    if status not in _CONVERGED or viol > 1e3 * opt.tol:
+            return DesignResult(DesignStatus.INFEASIBLE, f"infeasible: the design constraints "
+                                f"cannot all hold near the start within the bounds (feasibility "
+                                f"phase: IPOPT {status1}, smallest violation {sl:.3g}{what})",
+                                **common)
+        return DesignResult(DesignStatus.NOT_SOLVED, f"not solved: feasibility phase IPOPT "
+                            f"{status1} after {it1} iterations (violation {sl:.3g})", **common)
+    if not ipopt_converged(status) or viol > 1e3 * opt.tol:
         worst = nlp.labels[int(np.argmax(viol_v))] if viol > 0 else "-"
-        verdict = "infeasible" if status == "Infeasible_Problem_Detected" else "not solved"
-        return DesignResult(False, f"{verdict}: IPOPT {status} after {iters} iterations; "
-                            f"largest violation {viol:.3g} ({worst})",
-                            infeasible=verdict == "infeasible", **common)
+        infeasible = status == "Infeasible_Problem_Detected"
+        verdict = "infeasible" if infeasible else "not solved"
+        return DesignResult(DesignStatus.INFEASIBLE if infeasible else DesignStatus.NOT_SOLVED,
+                            f"{verdict}: IPOPT {status} after {iters} iterations; "
+                            f"largest violation {viol:.3g} ({worst})", **common)
     ver = verify_design(start, p_opt, w_opt, problem, opt)
-    if ver.passed and nlp.roll is not None:
+    if ver.success and nlp.roll is not None:
         # the epigraph must be tight: r = max |roll| over the NLP's samples
         gap = abs(objective - float(np.max(np.abs(np.asarray(nlp.roll(w_opt, th_opt))))))
         if gap > 1e-6 * max(1.0, abs(objective)):
-            ver = replace(ver, passed=False, message=f"the epigraph variable {objective:.6g} "
+            ver = replace(ver, success=False, status=VerificationStatus.EPIGRAPH,
+                          message=f"the epigraph variable {objective:.6g} "
                           f"is {gap:.3g} above the maximum roll: not a minimum")
-    msg = ("optimum found and verified" if ver.passed
+    msg = ("optimum found and verified" if ver.success
            else f"optimum not verified: {ver.message}")
-    return DesignResult(ver.passed, msg, verification=ver, **common)
+    return DesignResult(DesignStatus.SUCCESS if ver.success else DesignStatus.NOT_VERIFIED, msg,
+                        verification=ver, **common)
 
 
 def _violated(system, problem: DesignProblem, z0, q0, rho: float) -> str:
@@ -881,7 +885,7 @@ def verify_design(
     sol = solver.solve(params, w, energy=start.energy)
     if not sol.success:
         return Verification(False, f"the gait at the optimal parameters: {sol.message}", False,
-                            solution=sol)
+                            VerificationStatus.NOT_SOLVED, solution=sol)
     fl = sol.floquet()
     rho = fl.spectral_radius
     errs = {}
@@ -890,11 +894,9 @@ def verify_design(
         val = sol.q0[i] if kind == "chart" else sol.z0[i]
         errs[name] = abs(float(val) - float(target))
     P = bvp.nlp_params(sol.params, sol.energy if bvp.energy else None)
-    out = bvp.samples()(sol.w, P)
     ir = system.state_names.index(problem.roll_state) if problem.roll_state in \
         system.state_names else 0
-    max_roll = float(max(np.max(np.abs(np.asarray(out[4 * j])[ir]))
-                         for j in range(bvp.n_segments)))
+    max_roll = float(max(np.max(np.abs(seg.X[ir])) for seg in bvp.sample(sol.w, P)))
     rm = ReturnMap(system, sol.params, mirrored=bvp.options.closing == "symmetry",
                    options=SimOptions(rtol=1e-12, atol=1e-14, t_max=10 * max(sol.period, 0.1)))
     r = rm.evaluate(sol.q0)
@@ -913,18 +915,22 @@ def verify_design(
               max_roll=max_roll, objective=obj, solution=sol)
     if problem.rho_max is not None and rho > problem.rho_max + opt.rho_tol:
         return Verification(False, f"spectral radius {rho:.10g} > rho_max {problem.rho_max:g}",
-                            **kw)
+                            status=VerificationStatus.SPECTRAL_RADIUS, **kw)
     bad = {k: v for k, v in errs.items() if v > opt.section_tol}
     if bad:
-        return Verification(False, f"prescribed section coordinates missed: {bad}", **kw)
+        return Verification(False, f"prescribed section coordinates missed: {bad}",
+                            status=VerificationStatus.SECTION, **kw)
     if not r.success:
-        return Verification(False, f"the forward simulation does not return: {r.message}", **kw)
+        return Verification(False, f"the forward simulation does not return: {r.message}",
+                            status=VerificationStatus.NO_RETURN, **kw)
     if tuple(r.events) != tuple(bvp.schedule.events):
         return Verification(False, f"the forward simulation follows {' '.join(r.events)}, "
-                            f"not {bvp.schedule.word}", **kw)
+                            f"not {bvp.schedule.word}",
+                            status=VerificationStatus.SEQUENCE, **kw)
     if ret_err > opt.return_tol:
         return Verification(False, f"the forward simulation returns {ret_err:.3g} away from "
-                            f"the section state (> {opt.return_tol:g})", **kw)
+                            f"the section state (> {opt.return_tol:g})",
+                            status=VerificationStatus.RETURN_ERROR, **kw)
     return Verification(True, "re-solved, multipliers, section coordinates and forward "
                         "simulation verified", **kw)
 
