@@ -6,6 +6,8 @@ Appendix A spiral) and, for the small-angle model, a return map built in this
 file from matrix exponentials of the corrected eq. 14-16 typed by hand.
 """
 
+import dataclasses
+import json
 import math
 
 import casadi as ca
@@ -536,3 +538,75 @@ def test_symmetry_closing_needs_a_symmetry():
     with pytest.raises(ModelError, match="symmetry"):
         GaitSolver(rimless_wheel_model(), ["collision", "collision"],
                    TranscriptionOptions(closing="symmetry"))
+
+
+# ============================================================ statuses and interfaces
+def test_statuses_name_the_failure(damped, wrong, stopped):
+    from edubot_opt.orbit.solve import AdmissibilityStatus, GaitStatus, ipopt_converged
+
+    sol = damped[1]
+    assert sol.status is GaitStatus.SUCCESS and sol.admissibility.status is \
+        AdmissibilityStatus.ADMISSIBLE and sol.admissibility.kind == ""
+    bad = wrong[1]
+    assert bad.status is GaitStatus.INADMISSIBLE and ipopt_converged(bad.ipopt_status)
+    # leg 2 reaches maximum compression inside segment 1: an unscheduled guard fires
+    assert bad.admissibility.status is AdmissibilityStatus.GUARD
+    assert bad.admissibility.kind == "guard" and not bad.admissibility.success
+    for s in stopped.values():
+        assert s.status is GaitStatus.IPOPT_FAILED and not ipopt_converged(s.ipopt_status)
+        assert s.admissibility.status is AdmissibilityStatus.NOT_CHECKED
+    assert json.loads(sol.to_json())["status"] == "success"
+    assert json.loads(bad.to_json())["status"] == "inadmissible"
+    # a copy declared failed by its user gets the generic failure status
+    failed = dataclasses.replace(sol, success=False, message="rejected (test)")
+    assert failed.status is GaitStatus.FAILED and not failed.success
+    with pytest.raises(ModelError, match="success=True"):
+        dataclasses.replace(bad, success=True)
+
+
+def test_unverified_solve_is_a_gait_with_its_own_status(damped):
+    from edubot_opt.orbit.solve import AdmissibilityStatus, GaitStatus
+
+    sol = damped[1]
+    again = sol.solver.solve(sol.params, sol.w, verify=False)
+    assert again.success and again.status is GaitStatus.NOT_VERIFIED
+    assert again.admissibility.status is AdmissibilityStatus.NOT_CHECKED
+
+
+def test_bvp_public_symbols_samples_and_caches(damped):
+    sysm, sol = damped
+    bvp, solver = sol.bvp, sol.solver
+    assert bvp.unknowns.shape == (bvp.layout.size, 1) and bvp.params.shape == (sysm.np, 1)
+    assert set(bvp.flows) == set(bvp.schedule.modes)
+    # the residual of the symbols at the solution is the solution's residual
+    f = ca.Function("r", [bvp.unknowns, bvp.params], [bvp.g])
+    assert float(np.max(np.abs(np.asarray(f(sol.w, sol.params))))) == pytest.approx(
+        sol.residual, abs=1e-15)
+    # named samples: per segment, the end state is the BVP's end state to the
+    # discretisation error, the guards of the scheduled event end on zero
+    segs = bvp.sample(sol.w, sol.params)
+    out = bvp.samples()(w=sol.w, P=sol.params)
+    ends = np.asarray(bvp.ends(sol.w, sol.params))
+    assert [s.mode for s in segs] == list(bvp.schedule.modes)
+    for j, s in enumerate(segs):
+        np.testing.assert_array_equal(s.X, np.asarray(out[f"X_{j}"]))
+        assert np.max(np.abs(s.X[:, -1] - ends[:, j])) < 1e-9
+        k = [t.name for t in sysm.transitions_from(s.mode)].index(sol.sequence[j + 1])
+        assert abs(s.G[k, -1]) < 1e-9
+        assert s.Y.shape == (len(sysm.output_names), s.X.shape[1])
+    assert bvp.samples() is bvp.samples() and ("samples", 4) in bvp.cache
+    # the options are a copy: changing it leaves the solver's alone
+    opts = solver.ipopt_options
+    opts["ipopt"]["max_iter"] = 1
+    assert solver.ipopt_options["ipopt"]["max_iter"] == SolveOptions().max_iter
+    assert solver.cache.get(("test", 1), lambda: "built") == "built"
+    assert solver.cache.get(("test", 1), lambda: "rebuilt") == "built"
+
+
+def test_gait_solution_shows_its_report_in_jupyter(damped, stopped):
+    sol = damped[1]
+    md = sol._repr_markdown_()
+    assert md == sol.report(confirm=False)
+    assert md.startswith("# Stability report") and "## Stability" in md
+    assert "Confirmation by simulation" not in md  # no slow simulation on display
+    assert "**No gait:**" in stopped[0]._repr_markdown_()

@@ -159,6 +159,7 @@ def test_closed_loop_converges_where_open_loop_diverges(gait, lqr):
     np.testing.assert_allclose(ratios, 1.33687, rtol=0.02)
     # closed loop: converged, at the predicted rate, on the gait's sequence and energy level
     assert cl.status is ClosedLoopStatus.CONVERGED and cl.closed_loop, cl.message
+    assert cl.success and not ol.success and cl.to_dict()["success"] is True
     assert cl.distances[-1] <= 1e-9  # measured 2.4e-11
     rate = cl.distances[4:9] / cl.distances[3:8]
     np.testing.assert_allclose(rate, abs(lqr.closed_loop_multipliers[0]), rtol=0.05)

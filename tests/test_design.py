@@ -22,6 +22,8 @@ from edubot_opt.sim.simulate import SimOptions
 from edubot_opt.study.design import (
     DesignOptions,
     DesignProblem,
+    DesignStatus,
+    VerificationStatus,
     add_design_parser,
     characteristic_polynomial,
     deflate_one,
@@ -89,6 +91,12 @@ def test_minimum_roll_design_satisfies_its_constraints(start):
     res = optimize_design(start, problem)
     assert res.success, res.message
     assert res.verification.passed
+    assert res.status is DesignStatus.SUCCESS and res.ipopt_status == "Solve_Succeeded"
+    assert res.verification.success and res.verification.status is VerificationStatus.VERIFIED
+    d = res.to_dict()
+    assert d["status"] == "success" and d["ipopt_status"] == res.ipopt_status
+    assert d["verification"]["status"] == "verified"
+    assert all(set(m) == {"re", "im", "abs"} for m in d["verification"]["multipliers"])
     sol = independent_check(start, res)
     # the constraints: touchdown rate, spectral radius, same parameters elsewhere
     assert abs(sol.q0[0] + 0.35) <= 1e-8
@@ -121,6 +129,7 @@ def test_infeasible_designs_are_reported(start):
     # start: 0.935 at the least-violation point)
     res = optimize_design(start, DesignProblem(FREE, "max-roll", 0.01, {"hd": -0.35}))
     assert not res.success and res.infeasible
+    assert res.status is DesignStatus.INFEASIBLE and res.to_dict()["status"] == "infeasible"
     assert res.message.startswith("infeasible") and "rho_max 0.01" in res.message
     assert res.verification is None
     # parameters pinned to the preset: the touchdown rate is the preset gait's (-0.3215),

@@ -204,3 +204,59 @@ def test_alternating_tripod(gait):
     # mirrored gait: the physical roll angle at touchdown alternates in sign
     ths = np.array([e.state_before[2] for e in tds])
     np.testing.assert_allclose(ths, q_fp[1] * (-1.0) ** np.arange(7), atol=1e-10)
+
+
+# ------------------------------------------------------- named model functions
+def _damped_sample():
+    sysm = edubot_model("damped")
+    p = sysm.param_vector(P)
+    pd = sysm.param_dict(p)
+    z = np.array([0.27, -0.31, 0.04, 0.9])
+    return sysm, p, pd, z
+
+
+def test_vector_field_is_the_equations_of_motion_with_the_leg_forces():
+    sysm, p, pd, z = _damped_sample()
+    h, hd, th, thd = z
+    x1, x2, xd1, xd2 = compressions(z, pd)
+    # assignment A, leg 1 compressing on k1, leg 2 extending on gamma k2
+    F1 = pd["k1"] * x1 + pd["B1"] * xd1
+    F2 = pd["gamma"] * pd["k2"] * x2 + pd["B2"] * xd2
+    xdot = sysm.vector_field("A:comp/ext")(x=z, p=p)["xdot"]
+    expected = [hd, -pd["g"] + (F1 + F2) / pd["M"], thd,
+                pd["w"] * np.cos(th) * (F2 - F1) / pd["J"]]
+    np.testing.assert_allclose(np.asarray(xdot).ravel(), expected, rtol=1e-14, atol=1e-14)
+    out = sysm.output("A:comp/ext", "F2")(x=z, p=p)
+    assert float(out["F2"]) == pytest.approx(F2, rel=1e-14)
+    # the stacked outputs in output_names order hold the same value
+    y = np.asarray(sysm.outputs("A:comp/ext")(x=z, p=p)["y"]).ravel()
+    assert y[sysm.output_names.index("F2")] == pytest.approx(F2, rel=1e-14)
+    # in flight the vector field is the ballistic one
+    xdot = np.asarray(sysm.vector_field(FLIGHT)(x=z, p=p)["xdot"]).ravel()
+    np.testing.assert_allclose(xdot, [hd, -pd["g"], thd, 0.0], atol=1e-15)
+
+
+def test_liftoff_reset_is_the_identity_and_guards_are_the_leg_compressions():
+    sysm, p, pd, z = _damped_sample()
+    xplus = sysm.reset_map("A:ext/ext", "LO1")(x=z, p=p)["xplus"]
+    np.testing.assert_array_equal(np.asarray(xplus).ravel(), z)
+    x1, x2, xd1, _ = compressions(z, pd)
+    assert float(sysm.guard(FLIGHT, "TD2")(x=z, p=p)["g"]) == pytest.approx(x2, rel=1e-14)
+    assert float(sysm.guard("A:comp/air", "MC1")(x=z, p=p)["g"]) == pytest.approx(xd1, rel=1e-14)
+    # the domain of a two-leg stance: both legs compressed
+    d = np.asarray(sysm.domain("A:comp/comp")(x=z, p=p)["d"]).ravel()
+    np.testing.assert_allclose(d, [x1, x2], rtol=1e-14)
+
+
+def test_named_functions_are_built_once_and_reject_unknown_names():
+    from edubot_opt.core.errors import ModelError
+
+    sysm = edubot_model("damped")
+    assert sysm.vector_field(FLIGHT) is sysm.vector_field(FLIGHT)
+    assert ("rhs", FLIGHT) in sysm.cache
+    with pytest.raises(ModelError, match="no transition 'LO1'"):
+        sysm.reset_map(FLIGHT, "LO1")
+    with pytest.raises(ModelError, match="no output 'F3'"):
+        sysm.output(FLIGHT, "F3")
+    with pytest.raises(ModelError, match="unknown mode"):
+        sysm.vector_field("C:air/air")

@@ -175,3 +175,63 @@ def test_conservative_multipliers_are_eigenvalues_of_the_fd_jacobian(conservativ
                    P["J"] * thd])
     # (measured 1.8e-13 relative)
     np.testing.assert_allclose(gE @ fl.jacobian, gE, rtol=0, atol=1e-9 * np.linalg.norm(gE))
+
+
+# ====================================================== one saltation product, one IFT
+def test_saltation_product_is_the_same_code_for_numbers_and_symbols(damped):
+    import casadi as ca
+
+    from edubot_opt.orbit.floquet import (
+        return_map_sensitivities,
+        saltation_matrix,
+        saltation_product,
+    )
+
+    _, sol, _, _ = damped
+    bvp, p = sol.bvp, sol.params
+    fl = sol.floquet()
+    flows = bvp.flows
+    x0, T = ca.SX.sym("x0", sol.system.nx), ca.SX.sym("T")
+    pl = ca.SX.sym("pl", sol.system.np + 1)
+    phi = {m: ca.Function("phi", [x0, T, pl], [ca.jacobian(F(x0, T, pl), x0)])
+           for m, F in flows.items()}
+    pl0 = np.append(p, 0.0)
+    num = saltation_product(bvp, sol.w, p, lambda m, x, dt: phi[m](x, dt, pl0))
+    w, P = bvp.unknowns, bvp.params
+    sym = saltation_product(bvp, w, P, lambda m, x, dt: phi[m](x, dt, ca.vertcat(P, 0)))
+    J = np.asarray(ca.Function("J", [w, P], [sym.jacobian])(sol.w, p))
+    # same operations in the same order: equal to rounding
+    np.testing.assert_allclose(J, np.asarray(num.jacobian), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(num.jacobian), fl.jacobian, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(num.monodromy), fl.monodromy, rtol=0, atol=1e-12)
+    # the symbolic saltation matrix of the first event is the numeric formula
+    tr = bvp.schedule.transitions[0]
+    z0 = bvp.unpack(sol.w)["z0"]
+    Rx, dg, xp = sol.system.function("event_jacobians", tr.source, tr.name)(z0, p)
+    fm = sol.system.vector_field(tr.source)(z0, p)
+    fp = sol.system.vector_field(tr.target)(xp, p)
+    Xi = saltation_matrix(Rx, fm, fp, dg)
+    assert Xi.shape == (sol.system.nx, sol.system.nx)
+    # the IFT Jacobian is A of the shared open-BVP sensitivities
+    A, B = return_map_sensitivities(sol, [sol.system.parameter_names.index("k1")])
+    np.testing.assert_array_equal(A, ift_jacobian(sol))
+    assert B.shape == (len(sol.q0), 1)
+
+
+def test_floquet_and_confirmation_json_and_display(damped):
+    from edubot_opt.io.report import ConfirmationStatus, confirm_by_simulation
+
+    _, sol, _, _ = damped
+    d = sol.floquet().to_dict()
+    for key in ("multipliers", "full_stride_multipliers"):
+        assert all(set(m) == {"re", "im", "abs"} for m in d[key])
+    assert all(set(m) == {"name", "re", "im", "abs"} for m in d["trivial_multipliers"])
+    c = confirm_by_simulation(sol)
+    assert c.success and c.agree and c.status is ConfirmationStatus.CONFIRMED, c.message
+    bad = confirm_by_simulation(sol, multiplier=0.5)
+    assert not bad.success and bad.status is ConfirmationStatus.DISAGREES
+    assert c.to_dict()["status"] == "confirmed" and set(c.to_dict()["multiplier"]) == {
+        "re", "im", "abs"}
+    md = c._repr_markdown_()
+    assert "## Confirmation by simulation" in md and "**confirmed**" in md
+    assert md.split("## Confirmation by simulation")[1].strip() in sol.report(confirm=c)

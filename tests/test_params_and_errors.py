@@ -193,3 +193,38 @@ def test_unknown_mode_and_bad_parameter_vector():
         simulate(sysm, [0.12, 0.0, 0.0, 0.0], FLIGHT, [1.0, 2.0])
     with pytest.raises(StateError, match=r"section_crossings must be >= 0"):
         simulate(sysm, [0.12, 0.0, 0.0, 0.0], FLIGHT, P, section_crossings=-1)
+
+
+# ------------------------------------------------------ caches and RK tableaux
+def test_function_cache_builds_once_and_needs_tuple_keys():
+    from edubot_opt.core.cache import FunctionCache
+
+    calls = []
+    c = FunctionCache("test")
+    assert c.get(("a", 1), lambda: calls.append(1) or "A") == "A"
+    assert c.get(("a", 1), lambda: calls.append(2) or "B") == "A"
+    assert calls == [1] and ("a", 1) in c and len(c) == 1 and c.kinds() == {"a"}
+    with pytest.raises(TypeError, match="tuples"):
+        c.get("a", lambda: None)
+    c.clear()
+    assert len(c) == 0
+
+
+def test_rk_tableaux_are_consistent_and_shared():
+    from scipy.integrate import DOP853
+
+    from edubot_opt.sim import batch
+    from edubot_opt.sim.tableau import rk_step, tableau
+
+    for method, order in (("dop853", 8), ("rk4", 4)):
+        A, B, C = tableau(method)
+        assert np.sum(B) == pytest.approx(1.0, abs=1e-15)
+        np.testing.assert_allclose(A.sum(axis=1), C, atol=1e-15)  # row sums are the nodes
+        # x' = x: one step is exp(h) to the method's order
+        h = 0.1
+        err = abs(rk_step(lambda x, _p: x, 1.0, None, h, method) - np.exp(h))
+        assert err < 10 * h ** (order + 1) / math.factorial(order + 1)
+    np.testing.assert_array_equal(tableau("dop853")[0], DOP853.A)
+    assert batch._tableau is tableau
+    with pytest.raises(ValueError, match="rk4"):
+        tableau("euler")

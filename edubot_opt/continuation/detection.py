@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from edubot_opt.core.jsonio import multipliers_json
+
 __all__ = ["TEST_FUNCTIONS", "classify_change", "unstable_count"]
 
 
@@ -67,7 +69,7 @@ def classify_change(name: str, a, b, sol) -> dict:
     """Information recorded with a located special point between points ``a`` and ``b``."""
     m = sol.floquet().multipliers
     info = {
-        "multipliers": [{"re": float(z.real), "im": float(z.imag)} for z in m],
+        "multipliers": multipliers_json(m),
         "unstable_before": unstable_count(a.multipliers),
         "unstable_after": unstable_count(b.multipliers),
     }

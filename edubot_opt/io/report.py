@@ -23,19 +23,33 @@ import cmath
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
 from edubot_opt.core.errors import OptionError
+from edubot_opt.core.jsonio import multiplier_record, to_jsonable
 from edubot_opt.model.presets import Preset, get_preset, preset_names
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions
 
-__all__ = ["Confirmation", "confirm_by_simulation", "stability_report", "infer_preset"]
+__all__ = [
+    "Confirmation", "ConfirmationStatus", "confirm_by_simulation", "stability_report",
+    "infer_preset",
+]
 
 #: relative and absolute agreement tolerance of :func:`confirm_by_simulation`
 CONFIRM_RTOL = 0.05
 CONFIRM_ATOL = 0.02
+
+
+class ConfirmationStatus(str, Enum):
+    """Verdict of :func:`confirm_by_simulation` (:attr:`Confirmation.status`)."""
+
+    CONFIRMED = "confirmed"  #: the measured growth agrees with the multiplier
+    DISAGREES = "disagrees"  #: the measured growth differs from the multiplier
+    NOT_MEASURED = "not_measured"  #: too few distances in the linear range to fit
+    NO_GAIT = "no_gait"  #: the solution is no gait: nothing to confirm
 
 
 @dataclass(frozen=True)
@@ -44,6 +58,10 @@ class Confirmation:
 
     Attributes
     ----------
+    success
+        Same as ``agree``: the simulation confirms the multiplier.
+    status
+        :class:`ConfirmationStatus`.
     observed
         Measured growth factor of the distance to the fixed point per return
         (per half-stride for a mirrored gait); ``nan`` if it could not be measured.
@@ -74,25 +92,39 @@ class Confirmation:
     amplitude: float = math.nan
     rtol: float = CONFIRM_RTOL
     atol: float = CONFIRM_ATOL
+    #: set by :func:`confirm_by_simulation`; derived from ``agree`` and ``observed`` otherwise
+    status: ConfirmationStatus | None = None
+
+    def __post_init__(self) -> None:
+        if self.status is None:
+            st = (ConfirmationStatus.CONFIRMED if self.agree else
+                  ConfirmationStatus.NOT_MEASURED if math.isnan(self.observed) else
+                  ConfirmationStatus.DISAGREES)
+            object.__setattr__(self, "status", st)
+
+    @property
+    def success(self) -> bool:
+        """The simulation confirms the multiplier (same as ``agree``)."""
+        return bool(self.agree)
 
     def to_dict(self) -> dict:
-        """JSON-ready summary."""
-        return {
-            "observed": _num(self.observed),
-            "predicted": _num(self.predicted),
+        """JSON-ready summary (non-finite numbers as ``None``)."""
+        return to_jsonable({
+            "success": self.success,
+            "status": self.status,
+            "observed": float(self.observed),
+            "predicted": float(self.predicted),
             "agree": bool(self.agree),
             "message": self.message,
-            "multiplier": {"re": _num(self.multiplier.real), "im": _num(self.multiplier.imag)},
-            "amplitude": _num(self.amplitude),
-            "distances": [_num(d) for d in self.distances],
+            "multiplier": multiplier_record(self.multiplier),
+            "amplitude": float(self.amplitude),
+            "distances": [float(d) for d in self.distances],
             "fit": list(self.fit),
-        }
+        })
 
-
-def _num(v: float) -> float | None:
-    """A float for JSON (``None`` for nan/inf, which JSON lacks)."""
-    v = float(v)
-    return v if math.isfinite(v) else None
+    def _repr_markdown_(self) -> str:
+        """Jupyter display: the confirmation section of the stability report."""
+        return "\n".join(["## Confirmation by simulation", "", *_confirmation_lines(self), ""])
 
 
 def _leading_direction(jac: np.ndarray, leading: complex) -> np.ndarray:
@@ -174,7 +206,7 @@ def confirm_by_simulation(
     if not sol.success:
         return Confirmation(math.nan, math.nan, False,
                             f"no gait to confirm: {sol.message}", amplitude=amplitude,
-                            rtol=rtol, atol=atol)
+                            rtol=rtol, atol=atol, status=ConfirmationStatus.NO_GAIT)
     fl = sol.floquet()
     mult = complex(fl.leading if multiplier is None else multiplier)
     predicted = abs(mult)

@@ -473,7 +473,8 @@ class GaitSolver:
                 verdict = GaitStatus.SUCCESS
             msg = "converged and admissible" if adm.success else f"inadmissible: {adm.message}"
         return GaitSolution(
-            success=verdict in _GAIT_FOUND, status=verdict, message=msg, system=self.system, bvp=bvp, params=p, w=w,
+            success=verdict in _GAIT_FOUND, status=verdict, message=msg, system=self.system,
+            bvp=bvp, params=p, w=w,
             z0=parts["z0"], q0=q0, durations=parts["T"], period=float(np.sum(parts["T"])),
             residual=resid, error_estimate=adm.error_estimate, admissibility=adm,
             ipopt_status=status, iterations=iters, solve_time=elapsed,

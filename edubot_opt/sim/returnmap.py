@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
@@ -18,7 +19,14 @@ from edubot_opt.core.errors import ModelError, NoReturnError
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.simulate import SimOptions, SimStatus, SimulationResult, simulate
 
-__all__ = ["ReturnMap", "ReturnResult"]
+__all__ = ["ReturnMap", "ReturnResult", "ReturnStatus"]
+
+
+class ReturnStatus(str, Enum):
+    """Whether a return-map evaluation came back to the section (:attr:`ReturnResult.status`)."""
+
+    RETURNED = "returned"
+    NO_RETURN = "no_return"  #: the simulation ended otherwise (see ``simulation.status``)
 
 
 @dataclass(frozen=True)
@@ -36,6 +44,8 @@ class ReturnResult:
         Return time.
     success, message
         Whether the trajectory returned to the section.
+    status
+        :class:`ReturnStatus` (the simulator's own status is ``simulation.status``).
     simulation
         The underlying :class:`~edubot_opt.sim.simulate.SimulationResult`.
     """
@@ -47,6 +57,10 @@ class ReturnResult:
     success: bool
     message: str
     simulation: SimulationResult
+
+    @property
+    def status(self) -> ReturnStatus:
+        return ReturnStatus.RETURNED if self.success else ReturnStatus.NO_RETURN
 
     @property
     def events(self) -> list[str]:
