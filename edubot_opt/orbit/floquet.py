@@ -282,6 +282,13 @@ def return_map_sensitivities(sol, inputs: Sequence[int] = ()) -> tuple[np.ndarra
     return A, B
 
 
+def _energy_gradient(sys, bvp) -> ca.Function:
+    """``(q, p) -> grad_q E(lift(q, p))`` of the conserved output on the section."""
+    sec = sys.require_section()
+    E_of_q = ca.substitute(sys.modes[sec.pre_mode].outputs[bvp.energy], sys.x, sec.lift)
+    return ca.Function("energy_gradient", [sec.q, sys.p], [ca.gradient(E_of_q, sec.q)])
+
+
 def _classify(sys, bvp, sol, jac, monodromy, z0, p) -> Floquet:
     sec = sys.require_section()
     ev_full = np.linalg.eigvals(monodromy)
@@ -290,9 +297,7 @@ def _classify(sys, bvp, sol, jac, monodromy, z0, p) -> Floquet:
     flow_mult = complex(f0 @ monodromy @ f0 / (f0 @ f0))
     trivial = [("flow direction", flow_mult)]
     if bvp.energy is not None:
-        q = sec.q
-        E_of_q = sys.modes[sec.pre_mode].outputs[bvp.energy]
-        Eq = ca.Function("eq", [q, sys.p], [ca.gradient(ca.substitute(E_of_q, sys.x, sec.lift), q)])
+        Eq = bvp.cache.get(("floquet", "energy_gradient"), lambda: _energy_gradient(sys, bvp))
         gE = np.asarray(Eq(np.asarray(sys.function("chart")(z0, p)).ravel(), p)).ravel()
         V = scipy.linalg.null_space(gE[None, :])
         reduced = np.linalg.lstsq(V, jac @ V, rcond=None)[0]  # V orthonormal: V^T jac V

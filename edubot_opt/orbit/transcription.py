@@ -253,8 +253,8 @@ def closes(system: HybridSystem, first: Transition, last: Transition, closing: s
     rng = np.random.default_rng(0)
     p = system.param_vector()
     sym = system.function("symmetry")
-    g_first = ca.Function("gf", [system.x, system.p], [first.guard])
-    g_last = ca.Function("gl", [system.x, system.p], [last.guard])
+    g_first = system.guard(first.source, first.name)
+    g_last = system.guard(last.source, last.name)
     for x in rng.normal(size=(4, system.nx)):
         if abs(float(g_last(x, p)) - float(g_first(sym(x, p), p))) > 1e-9 * (
                 1 + abs(float(g_last(x, p)))):
@@ -376,9 +376,10 @@ class ShootingBVP:
         ``{mode: F(x0, T, [p; lam]) -> x(T)}``, the shooting flow of each mode.
     cache
         Functions derived from this BVP, keyed ``('samples', oversample)``,
-        ``('open_sensitivities',)``, ``('floquet',)`` (sensitivity functions of
-        :mod:`edubot_opt.orbit.floquet`), ``('return_jacobian',)`` and
-        ``('design_nlp', ...)`` (:mod:`edubot_opt.study.design`).
+        ``('open_sensitivities',)``, ``('floquet', 'flow_jacobians')`` and
+        ``('floquet', 'energy_gradient')`` (:mod:`edubot_opt.orbit.floquet`),
+        ``('return_jacobian',)`` and ``('design_nlp', structure...)``
+        (:mod:`edubot_opt.study.design`).
 
     Notes
     -----
@@ -409,7 +410,6 @@ class ShootingBVP:
         self.layout = L = _Layout(nx, nodes, energy is not None)
         self.n_params = system.np + (1 if energy else 0)
 
-        x, p = system.x, system.p
         self.cache = FunctionCache(f"ShootingBVP {sch.word}")
         self._flows = {m: flow_function(system, m, opt.steps_per_node, energy)
                        for m in sorted(set(sch.modes))}
@@ -424,7 +424,7 @@ class ShootingBVP:
         g, labels = [], []
         z0 = L.z0(w)
         T = L.T(w)
-        reset0 = system.function("reset", sch.transitions[0].source, sch.transitions[0].name)
+        reset0 = system.reset_map(sch.transitions[0].source, sch.transitions[0].name)
         xplus = reset0(z0, pm)
         ends = []
         for j, m in enumerate(sch.modes):
@@ -438,18 +438,15 @@ class ShootingBVP:
                     labels += [f"segment {j} ({m}): continuity at node {k + 1}"] * nx
             ends.append(xe)
             tr = sch.transitions[j + 1]
-            gf = ca.Function("gd", [x, p], [tr.guard])
-            g.append(gf(xe, pm))
+            g.append(system.guard(tr.source, tr.name)(xe, pm))
             labels.append(f"segment {j} ({m}): guard of {tr.name} at its end")
             if j + 1 < sch.n_segments:
-                xplus = system.function("reset", tr.source, tr.name)(xe, pm)
+                xplus = system.reset_map(tr.source, tr.name)(xe, pm)
         close = sym_f(ends[-1], pm) if sym_f is not None else ends[-1]
         g.append(close - z0)
         labels += [f"closing condition ({opt.closing}) on {n}" for n in system.state_names]
         if energy is not None:
-            Ef = system.function("outputs", sec.pre_mode)
-            idx = system.output_names.index(energy)
-            g.append(Ef(z0, pm)[idx] - P[system.np])
+            g.append(system.output(sec.pre_mode, energy)(z0, pm) - P[system.np])
             labels.append("energy at the start")
         self.g_labels = tuple(labels)
         self._w, self._P = w, P
