@@ -79,7 +79,7 @@ free = {"k1": (500.0, 1900.0), "gamma": (1.0, 3.0)}
 problem = DesignProblem(free, "max-roll", rho_max=0.8, section={"hd": -0.35})
 res = optimize_design(start, problem)
 print(res.message)
-print(f"IPOPT {res.status}: {res.iterations} iterations, build {res.build_time:.1f} s, "
+print(f"IPOPT {res.ipopt_status}: {res.iterations} iterations, build {res.build_time:.1f} s, "
       f"solve {res.solve_time:.1f} s")
 print("optimum:", {k: round(v, 6) for k, v in res.free.items()},
       f"max roll {res.objective:.6f} rad ({np.degrees(res.objective):.3f} deg)")
