@@ -279,3 +279,12 @@ BOUNCING_BALL = register_preset(
 from edubot_opt.model.registry import register_model_factory  # noqa: E402
 
 register_model_factory("bouncing_ball", lambda info: bouncing_ball_model())
+
+from edubot_opt.model.registry import ModelEntry, NamedGait, register_model  # noqa: E402
+
+register_model(ModelEntry(
+    "bouncing_ball", "bouncing_ball", bouncing_ball_model, preset="bouncing-ball",
+    gaits={"period_one": NamedGait(period_one_orbit, "impact impact",
+                                   description="one impact per table period (the stable branch)")},
+    description="ball bouncing on a vibrating table",
+))

@@ -584,3 +584,30 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
         raise GaitNotFoundError(msg)
     best = min(failed, key=_closeness)
     return replace(best, success=False, message=msg)
+
+
+# ---------------------------------------------------------------- command line
+from edubot_opt.model.registry import ModelEntry, NamedGait, register_model  # noqa: E402
+
+
+def gait_seed(variant: str, gait: str) -> GaitSeed:
+    """The first seed of a named gait: its fixed point at the ``edubot`` preset (to ~1e-2).
+
+    The one source of the EduBot gait seeds for the command line, the stride
+    controller and the design optimiser.
+    """
+    return GAIT_SEEDS[(variant, gait)][0]
+
+
+for _variant in VARIANTS:
+    register_model(ModelEntry(
+        _variant, "edubot", functools.partial(edubot_model, _variant), preset="edubot",
+        gaits={g: NamedGait(gait_seed(_variant, g).q, gait_seed(_variant, g).sequence,
+                            energy=default_energy if _variant == "conservative" else None,
+                            description=f"EduBot {g} gait")
+               for g in GAITS},
+        gait_finder=edubot_gait, options=("small_angle", "liftoff"),
+        description="EduBot roll model, " + ("dampers B1, B2 and stiffness gamma*k after maximum "
+                                             "compression" if _variant == "damped"
+                                             else "springs only (eq. 7)"),
+    ))

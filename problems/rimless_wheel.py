@@ -151,3 +151,12 @@ RIMLESS_WHEEL = register_preset(
 # ----------------------------------------------------------------- persistence
 
 register_model_factory("rimless_wheel", lambda info: rimless_wheel_model())
+
+from edubot_opt.model.registry import ModelEntry, NamedGait, register_model  # noqa: E402
+
+register_model(ModelEntry(
+    "rimless_wheel", "rimless_wheel", rimless_wheel_model, preset="rimless-wheel",
+    gaits={"period_one": NamedGait(lambda p: (fixed_point_pre(p),), "collision collision",
+                                   description="the closed-form rolling gait")},
+    description="rimless wheel rolling down a slope gamma",
+))

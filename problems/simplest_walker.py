@@ -164,3 +164,13 @@ SIMPLEST_WALKER = register_preset(
 # ----------------------------------------------------------------- persistence
 
 register_model_factory("simplest_walker", lambda info: simplest_walker_model())
+
+from edubot_opt.model.registry import ModelEntry, NamedGait, register_model  # noqa: E402
+
+register_model(ModelEntry(
+    "simplest_walker", "simplest_walker", simplest_walker_model, preset="simplest-walker",
+    gaits={"period_one": NamedGait(tuple(pre_impact_chart(*GARCIA_1998["state"][:2])),
+                                   "heelstrike midstance heelstrike",
+                                   description="the long-period gait of Garcia et al. 1998")},
+    description="simplest walking model (Garcia et al. 1998) on a slope gamma",
+))

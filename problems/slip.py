@@ -211,3 +211,15 @@ SEYFARTH_ENERGY = apex_energy(SLIP.resolve(), 1.0, 5.0)
 # ----------------------------------------------------------------- persistence
 
 register_model_factory("slip", lambda info: slip_model(info.get("section", "apex")))
+
+from edubot_opt.model.registry import ModelEntry, NamedGait, register_model  # noqa: E402
+
+register_model(ModelEntry(
+    "slip", "slip", slip_model, preset="slip",
+    gaits={"running": NamedGait(lambda p: (0.94, apex_speed(p, 0.94, apex_energy(p, 1.0, 5.0))),
+                                "apex touchdown liftoff apex",
+                                energy=lambda p: apex_energy(p, 1.0, 5.0),
+                                description="running at the energy of an apex at y = l0 with "
+                                            "xd = 5 m/s (Seyfarth et al. 2002)")},
+    description="spring-loaded inverted pendulum, apex section",
+))

@@ -86,3 +86,8 @@ def spiral_multiplier(sigma: float, omega: float) -> float:
 # ----------------------------------------------------------------- persistence
 
 register_model_factory("spiral", lambda info: spiral_model())
+
+from edubot_opt.model.registry import ModelEntry, register_model  # noqa: E402
+
+register_model(ModelEntry("spiral", "spiral", spiral_model, start=(1.0,),
+                          description="linear spiral (the return-map check of Appendix A)"))
