@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from cli_helpers import assert_usage_error, run
 
-from edubot_opt.cli import main as cli
+from edubot_opt.cli import continue_ as cli
 from edubot_opt.cli.main import EXIT_OK, EXIT_STOPPED, main
 from edubot_opt.continuation.engine import Branch, BranchPoint, ContinuationOptions, SpecialPoint
 
@@ -51,7 +51,7 @@ def test_json_is_one_object_with_the_documented_keys(short):
     assert len(pts) >= 3
     for p in pts:
         assert set(p["touchdown"]) == {"h", "hd", "th", "thd"}
-        assert all(set(m) == {"re", "im"} for m in p["multipliers"])
+        assert all(set(m) == {"re", "im", "abs"} for m in p["multipliers"])
         assert len(p["multipliers"]) == 3
         assert isinstance(p["stable"], bool)
         assert p["sequence"] == DOMINANT

@@ -24,13 +24,13 @@ import pytest
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_model
 from edubot_opt_problems.edubot_control import edubot_control_model
 
-from edubot_opt.cli.main import add_common_options
+from edubot_opt.cli.common import add_common_options
+from edubot_opt.cli.control import add_control_parser
 from edubot_opt.core.errors import OptionError, ParameterError
 from edubot_opt.orbit.floquet import ift_jacobian
 from edubot_opt.orbit.gaits import solve_gait
 from edubot_opt.study.control import (
     ClosedLoopStatus,
-    add_control_parser,
     closed_loop_simulation,
     design_controller,
     input_jacobian_fd,
@@ -220,7 +220,7 @@ def _parser():
 
 
 def test_cli_usage_errors():
-    from edubot_opt.study.control import control_main
+    from edubot_opt.cli.control import control_main
 
     args = _parser().parse_args(["control", "--method", "place"])
     with pytest.raises(OptionError, match="--poles"):

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from edubot_opt_problems.edubot import EDUBOT, edubot_model
 
-from edubot_opt.cli.main import add_common_options
+from edubot_opt.cli.common import add_common_options
+from edubot_opt.cli.design import add_design_parser, design_main
 from edubot_opt.core.errors import OptionError, ParameterError
 from edubot_opt.orbit.solve import GaitSolver
 from edubot_opt.sim.returnmap import ReturnMap
@@ -22,10 +23,8 @@ from edubot_opt.sim.simulate import SimOptions
 from edubot_opt.study.design import (
     DesignOptions,
     DesignProblem,
-    add_design_parser,
     characteristic_polynomial,
     deflate_one,
-    design_main,
     optimize_design,
     schur_cohn_conditions,
     symbolic_return_jacobian,

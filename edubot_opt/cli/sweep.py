@@ -1,0 +1,304 @@
+"""``edubot-opt sweep``: a named EduBot gait over a grid of one or more parameters."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from edubot_opt.cli.common import (
+    EXIT_OK,
+    EXIT_STOPPED,
+    EXIT_USAGE,
+    ModelSetup,
+    add_common_options,
+    check_writable,
+    error_line,
+    model_from_args,
+    model_json,
+    one_line,
+    params_lines,
+    positive_float,
+    positive_int,
+    print_json,
+    require_edubot,
+    units_json,
+)
+from edubot_opt.cli.fixed_point import UNITS
+from edubot_opt.core.errors import EdubotOptError, ParameterError
+from edubot_opt.core.jsonio import multipliers_json
+
+__all__ = ["add_parser", "cmd_sweep", "EXIT_CODES_TEXT"]
+
+EXIT_CODES_TEXT = """\
+exit codes:
+  0  every grid point has a result (converged, inadmissible, no gait or failed:
+     a point without a gait is a finding, not an error)
+  2  usage error: bad option, grid, tie or parameter value, or an --out file of
+     another sweep (one line on stderr)
+  3  stopped after --max-points new points; run the same command again to go on
+  130  interrupted (Ctrl-C): the points finished so far are saved in --out"""
+
+#: first event of each named gait's half-stride (from problems/edubot.GAIT_ENDS)
+SWEEP_GAITS = ("dominant", "suppressed")
+
+
+def _grid_arg(text: str):
+    from edubot_opt.study.sweep import parse_grid
+
+    try:
+        return parse_grid(text)
+    except EdubotOptError as exc:
+        raise argparse.ArgumentTypeError(one_line(exc)) from None
+
+
+def _tie_arg(text: str):
+    from edubot_opt.study.sweep import parse_tie
+
+    try:
+        return parse_tie(text)
+    except EdubotOptError as exc:
+        raise argparse.ArgumentTypeError(one_line(exc)) from None
+
+
+def add_parser(sub) -> None:
+    """Register ``edubot-opt sweep`` on the subparsers object ``sub``."""
+    sp = sub.add_parser(
+        "sweep",
+        help="solve an EduBot gait over a parameter grid (existence/stability maps)",
+        description="Solve a named period-one EduBot gait at every point of a parameter grid and\n"
+        "record, per point, its touchdown state, multipliers, spectral radius, stability,\n"
+        "maximum roll, event sequence and a status (converged, inadmissible, no gait,\n"
+        "failed, with the reason). The point nearest the preset is solved from scratch;\n"
+        "the rest are seeded from converged neighbours, front by front, so the map follows\n"
+        "the gait's connected regions (coarse from-scratch restarts find other regions).\n"
+        "Points already in --out are skipped, so an interrupted sweep resumes. Runs on a\n"
+        "local process pool (one process per core) or on a Dask cluster (--scheduler).\n"
+        "Maximum roll (max |th| over the orbit) is in rad.",
+        epilog=EXIT_CODES_TEXT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sp.add_argument("--gait", choices=SWEEP_GAITS, default="dominant",
+                    help="dominant (the k1 spring lands first, default) or suppressed")
+    sp.add_argument("--grid", dest="grid", action="append", default=[], type=_grid_arg,
+                    metavar="NAME=START:STOP:N", required=True,
+                    help="a swept parameter with N values from START to STOP (repeatable: one "
+                    "dimension each), or NAME=V1,V2,...; names as for --set, or 'energy' with "
+                    "--model conservative")
+    sp.add_argument("--tie", dest="ties", action="append", default=[], type=_tie_arg,
+                    metavar="NAME=[F*]SOURCE",
+                    help="make a parameter follow a swept one, e.g. B2=B1 or B2=2*B1 (repeatable)")
+    sp.add_argument("--out", default=None, metavar="FILE.nc",
+                    help="netCDF file of the results (written atomically at checkpoints and at "
+                    "the end); points already in it are skipped")
+    be = sp.add_mutually_exclusive_group()
+    be.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                    help="local worker processes (default: one per core; 1: this process)")
+    be.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run on a Dask distributed cluster, e.g. tcp://10.0.0.5:8786")
+    sp.add_argument("--energy", type=positive_float, default=None, metavar="E",
+                    help="conservative model: energy of the gait in J (default E0 of the "
+                    "preset; or sweep --grid energy=...)")
+    sp.add_argument("--restart-stride", type=int, default=4, metavar="N",
+                    help="if the start point has no gait, solve from scratch on every N-th "
+                    "grid index until a gait is found (default 4; 1: every point; 0: never)")
+    sp.add_argument("--islands", action="store_true",
+                    help="also look for regions not connected to the ones found (from-scratch "
+                    "restarts on the --restart-stride lattice; costly)")
+    sp.add_argument("--fallback", action="store_true",
+                    help="where every neighbour seed fails, also try the gait from scratch "
+                    "(slower at the borders of the gait's regions)")
+    sp.add_argument("--verify", choices=("full", "fast"), default="full",
+                    help="admissibility check per point: fine grid plus adaptive simulation "
+                    "(full, default) or fine grid only (fast)")
+    sp.add_argument("--max-points", type=positive_int, default=None, metavar="N",
+                    help="compute at most N new points, then stop (exit 3; resume later)")
+    sp.add_argument("--plot", default=None, metavar="STEM",
+                    help="write STEM_stability, STEM_sequences and STEM_max_roll maps (PNG and "
+                    "PDF; needs two swept parameters)")
+    sp.add_argument("--branch", dest="branches", action="append", default=[], metavar="FILE",
+                    help="a branch saved by 'edubot-opt continue --out' to draw on the maps "
+                    "(repeatable)")
+    add_common_options(sp)
+    sp.set_defaults(handler=cmd_sweep)
+
+
+def _sweep_problem(setup: ModelSetup, args: argparse.Namespace):
+    """The :class:`~edubot_opt.study.sweep.SweepProblem` of the CLI options."""
+    from edubot_opt_problems.edubot import GAIT_ENDS, default_energy
+
+    from edubot_opt.study.sweep import GaitSpec, SweepProblem
+
+    conservative = setup.system.info.get("variant") == "conservative"
+    swept = {a.name for a in args.grid}
+    if args.energy is not None and not conservative:
+        raise ParameterError("--energy needs --model conservative (the damped model's gaits "
+                             "are isolated)")
+    if "energy" in swept:
+        if not conservative:
+            raise ParameterError("--grid energy=... needs --model conservative")
+        if args.energy is not None:
+            raise ParameterError("--energy and --grid energy=... both fix the energy; give one")
+        energy = None
+    elif conservative:
+        energy = args.energy if args.energy is not None else default_energy(setup.params)
+    else:
+        energy = None
+    for name in swept | {t.name for t in args.ties}:
+        if name in setup.overrides:
+            raise ParameterError(f"{name} is both set (--set {name}={setup.overrides[name]:g}) "
+                                 "and swept or tied; give one")
+    gait = GaitSpec(args.gait, finder="edubot_opt_problems.edubot:edubot_gait",
+                    first_event=GAIT_ENDS[args.gait][0])
+    return SweepProblem(setup.system, gait, params=setup.overrides, preset=setup.preset.name,
+                        energy=energy, roll_state="th")
+
+
+def _sweep_points_json(ds) -> list[dict]:
+    from edubot_opt.study.sweep import Status
+
+    dims = list(ds["status"].dims)
+    st = ds["status"].values
+    words = [str(s) for s in ds["sequence_words"].values]
+    states = [str(s) for s in ds["state"].values]
+    out = []
+    for idx in np.ndindex(st.shape):
+        sel = dict(zip(dims, idx, strict=True))
+        pt = ds.isel(sel)
+        sid = int(pt["sequence_id"])
+        conv = int(pt["status"]) == Status.CONVERGED
+        out.append({
+            "values": {d: float(ds[d].values[i]) for d, i in sel.items()},
+            "status": Status(int(pt["status"])).label,
+            "message": str(pt["message"].values),
+            "sequence": words[sid].split() if sid >= 0 else None,
+            "touchdown": ({n: float(v) for n, v in zip(states, pt["z0"].values, strict=True)}
+                          if sid >= 0 else None),
+            "multipliers": multipliers_json(
+                complex(a, b) for a, b in zip(pt["multiplier_re"].values,
+                                              pt["multiplier_im"].values, strict=True)
+            ) if conv else [],
+            "spectral_radius": float(pt["spectral_radius"]) if conv else None,
+            "stable": bool(pt["stable"]) if conv else None,
+            "max_roll": float(pt["max_roll"]) if sid >= 0 else None,
+        })
+    return out
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``edubot-opt sweep``: a named gait over a parameter grid."""
+    from edubot_opt.core.errors import OptionError
+    from edubot_opt.study.sweep import SweepOptions, run_sweep
+
+    setup = model_from_args(args)
+    require_edubot(setup, "sweep")
+    problem = _sweep_problem(setup, args)
+    if args.restart_stride < 0:
+        raise OptionError(f"--restart-stride {args.restart_stride} is invalid: must be >= 0")
+    if args.out:
+        check_writable(args.out, "--out", create=False)
+    if args.plot:
+        if len(args.grid) != 2:
+            raise OptionError(f"--plot draws maps of two swept parameters; the grid has "
+                              f"{len(args.grid)} ({', '.join(a.name for a in args.grid)})")
+        check_writable(f"{args.plot}_stability.png", "--plot", create=True)
+    branches = []
+    if args.branches:
+        from edubot_opt.io.persistence import load_branch
+
+        names = {a.name for a in args.grid}
+        for f in args.branches:
+            br = load_branch(f)  # PersistenceError (exit 2) names the file
+            if br.param not in names:
+                raise OptionError(f"--branch {f}: the branch is continued in {br.param}, which "
+                                  f"is not swept ({', '.join(sorted(names))})")
+            branches.append(br)
+    options = SweepOptions(
+        workers=args.workers or 0, scheduler=args.scheduler,
+        backend="dask" if args.scheduler else "auto", restart_stride=args.restart_stride,
+        islands=args.islands,
+        fallback=args.fallback, verify=args.verify, max_points=args.max_points or 0)
+
+    bar = None
+    if not args.json and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        total = int(np.prod([a.size for a in args.grid]))
+        bar = tqdm(total=total, unit="point", file=sys.stderr, leave=False, desc="sweep")
+
+    def progress(pr) -> None:
+        bar.n = pr.done
+        bar.set_postfix_str(f"front {pr.wave}, {pr.counts['converged']} converged",
+                            refresh=False)
+        bar.refresh()
+
+    try:
+        res = run_sweep(problem, args.grid, args.ties, options, out=args.out,
+                        progress=progress if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    figures: list[str] = []
+    problems = []
+    if args.plot:
+        from edubot_opt.viz.sweep import save_sweep_figures
+
+        try:
+            figures = [str(p) for p in save_sweep_figures(res.dataset, args.plot,
+                                                          branches=branches or None)]
+        except OSError as exc:
+            problems.append(f"cannot write --plot figures {args.plot}_*: {exc}")
+    summary = res.to_dict()
+    if args.json:
+        out = {"model": model_json(setup), "parameters": setup.params,
+               "overrides": setup.overrides, "gait": args.gait,
+               "grid": [a.to_dict() for a in args.grid], "ties": [t.to_dict() for t in args.ties],
+               **summary, "figures": figures, "points": _sweep_points_json(res.dataset)}
+        print_json("sweep", out, units_json(setup.system, {**UNITS, "max_roll": "rad",
+                                                              "elapsed": "s"}))
+    else:
+        _print_sweep(setup, args, res, summary, figures)
+    for problem_text in problems:
+        error_line(problem_text)
+    if problems:
+        return EXIT_USAGE
+    return EXIT_OK if res.complete else EXIT_STOPPED
+
+
+def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]) -> None:
+    for line in params_lines(setup):
+        print(line)
+    grid = " x ".join(f"{a.name} [{a.values[0]:g} .. {a.values[-1]:g}, {a.size}]"
+                      for a in args.grid)
+    ties = f"; tied {', '.join(str(t) for t in args.ties)}" if args.ties else ""
+    print(f"grid    {grid}{ties}")
+    c = summary["counts"]
+    total = sum(c.values())
+    print(f"gait    {args.gait}: {c['converged']} of {total} points converged and admissible "
+          f"({summary['stable']} stable), {c['inadmissible']} inadmissible, "
+          f"{c['no_gait']} no gait, {c['failed']} failed"
+          + (f", {c['pending']} not computed yet" if c["pending"] else ""))
+    if summary["sequences"]:
+        print("event sequences of the converged points:")
+        for word, k in sorted(summary["sequences"].items(), key=lambda kv: -kv[1]):
+            print(f"  {k:>6d}  {word}")
+    ds = res.dataset
+    from edubot_opt.study.sweep import Status
+
+    conv = ds["status"].values == int(Status.CONVERGED)
+    if np.any(conv):
+        rho = ds["spectral_radius"].values[conv]
+        roll = ds["max_roll"].values[conv]
+        print(f"range   spectral radius {np.min(rho):.6g} .. {np.max(rho):.6g}, max roll "
+              f"{np.min(roll):.6g} .. {np.max(roll):.6g} rad")
+    print(f"run     {summary['computed']} points solved ({summary['skipped']} taken from "
+          f"--out), {summary['solves']} BVP solves, {res.backend} backend with "
+          f"{res.workers} worker{'s' if res.workers != 1 else ''}, {res.elapsed:.1f} s")
+    status = "complete" if res.complete else "incomplete (--max-points): run again to go on"
+    print(f"status  {status}")
+    if res.path is not None:
+        print(f"saved   {res.path}")
+    if figures:
+        print(f"figures {' '.join(figures)}")
