@@ -25,7 +25,7 @@ exit codes:
   2  usage error: bad option, preset or parameter value (one line on stderr)
   {EXIT_INCOMPLETE}  incomplete: a figure or the Table 1 comparison was skipped, or a claim's
      verdict could not be computed (its input is missing); the rest is still
-     written and the gaps are listed (stderr and summary.md)
+     written and the gaps are printed (and in the notes of summary.md)
   130  interrupted (Ctrl-C)"""
 
 #: evidence of an ``undetermined`` claim whose input is missing (an error upstream),

@@ -31,6 +31,7 @@ from edubot_opt.core.errors import (
     ParameterError,
 )
 from edubot_opt.core.files import write_text_atomic
+from edubot_opt.core.jsonio import multiplier_record, multipliers_json
 
 __all__ = ["add_parser", "cmd_fixed_point", "solve_named_gait", "gait_names", "EXIT_CODES_TEXT",
            "UNITS"]
@@ -186,6 +187,12 @@ def _gait_json(setup: ModelSetup, run: _GaitRun) -> dict:
             for k in ("multipliers", "full_stride_multipliers", "trivial_multipliers"):
                 out.pop(k, None)
             out.update({"multipliers": [], "spectral_radius": None, "stable": None})
+        else:  # the one multiplier shape of core.jsonio: {"re", "im", "abs"}
+            fl = sol.floquet()
+            out["multipliers"] = multipliers_json(fl.multipliers)
+            out["full_stride_multipliers"] = multipliers_json(fl.full_stride)
+            out["trivial_multipliers"] = [{"name": n, **multiplier_record(v)}
+                                          for n, v in fl.trivial]
     out.update({
         "gait": run.gait,
         "success": run.found,

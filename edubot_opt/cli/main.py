@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from edubot_opt.cli import continue_, control, design, figures, fixed_point, simulate, sweep
@@ -65,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Exact periodic gaits of hybrid legged-locomotion models; by default the\n"
         "EduBot roll model (hybrid, alternating tripod). Every command takes the model\n"
         "options --model, --preset, --set, --small-angle, --liftoff (EduBot) and --json;\n"
-        "see 'edubot-opt COMMAND --help'. Models: " + ", ".join(models) + ".\n"
+        "see 'edubot-opt COMMAND --help'.\n"
+        + textwrap.fill("Models (--model): " + ", ".join(models) + ".", 79) + "\n"
         "Angles (roll) are in rad everywhere.",
         epilog=COMMON_EXIT_CODES_TEXT,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -82,7 +82,8 @@ def add_parser(sub) -> None:
     )
     sp.add_argument(
         "--t-max", type=positive_float, default=None, metavar="S",
-        help="simulated-time limit in s (default: 5 + N)",
+        help="simulated-time limit in s (default: 5 + N for EduBot, 10 (N + 1) for other "
+        "models)",
     )
     add_common_options(sp)
     sp.set_defaults(handler=cmd_simulate)
@@ -211,7 +212,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     start, x0 = _start(setup, args.init)
     check_touchdown_start(system, setup.p, x0)
     n = args.touchdowns
-    t_max = args.t_max if args.t_max is not None else 5.0 + 1.0 * n
+    if args.t_max is not None:
+        t_max = args.t_max
+    else:  # EduBot returns take ~0.25 s; other models' returns are slower (spiral: 2 pi)
+        t_max = 5.0 + 1.0 * n if setup.is_edubot else 10.0 * (n + 1)
     options = SimOptions(t_max=t_max)
 
     bar = None
@@ -277,7 +281,10 @@ def _print_simulation(setup: ModelSetup, start, rows, last, res) -> None:
             role = spring_role(r["spring"], params)
             line += f"  {r['leg']} ({r['spring']}{', ' + role if role else ''})"
         print(line)
-    what = "last half-stride" if res.ok and len(rows) >= 2 else "since the last touchdown"
+    if setup.is_edubot:
+        what = "last half-stride" if res.ok and len(rows) >= 2 else "since the last touchdown"
+    else:
+        what = "last return" if res.ok and len(rows) >= 2 else "since the last crossing"
     print(f"{what}: {' '.join(last)}")
     status = res.status.value + (f" ({res.terminal})" if res.terminal else "")
     print(f"status  {status}: {res.message}")
