@@ -30,7 +30,9 @@ from edubot_opt.model.registry import ModelEntry, get_model, model_names
 __all__ = [
     "PROG", "EXIT_OK", "EXIT_USAGE", "EXIT_STOPPED", "EXIT_FAILED", "EXIT_INCOMPLETE",
     "EXIT_INTERRUPTED", "COMMON_EXIT_CODES_TEXT", "Parser", "add_common_options",
-    "model_from_args", "ModelSetup", "load_models", "print_json", "units_json",
+    "model_from_args", "ModelSetup", "load_models", "print_json", "units_json", "model_json",
+    "positive_int", "positive_float", "finite_float", "set_item", "check_writable",
+    "check_report_path", "require_edubot",
 ]
 
 PROG = "edubot-opt"
@@ -112,10 +114,6 @@ def finite_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return v
 
-
-# the names the command modules used before the split
-_positive_int, _positive_float, _finite_float, _set_item = (
-    positive_int, positive_float, finite_float, set_item)
 
 # Options whose value may start with '-' (a negative number): argparse would
 # take '--init -0.05,-0.59,0' for two options, so such pairs are glued with '='.
