@@ -119,6 +119,12 @@ class SimulationResult:
 
     Attributes
     ----------
+    success
+        Whether the run ended as a simulation should: ``COMPLETED`` (the
+        requested section crossings), ``TERMINAL`` (a terminal condition of the
+        model, e.g. a fall: a physical outcome, computed faithfully) or, when no
+        crossing count was requested, ``TIME_LIMIT``. ``ZENO``, ``MAX_EVENTS``,
+        ``FAILED`` and a time limit before the requested crossings are not.
     status, message
         Why it stopped, in words.
     t, x, mode_index
@@ -132,6 +138,8 @@ class SimulationResult:
         Every fired event in order; ``section_events`` are those on the section.
     terminal
         Name of the terminal condition, if one stopped the run.
+    section_crossings
+        The requested number of section crossings (``None``: run to ``t_max``).
     """
 
     system: HybridSystem
@@ -147,9 +155,18 @@ class SimulationResult:
     terminal: str | None = None
     final_mode: str = ""
     state_names: tuple[str, ...] = field(default=())
+    section_crossings: int | None = None
+
+    @property
+    def success(self) -> bool:
+        """See the class attributes: completed, terminal, or the time limit if it was the goal."""
+        if self.status is SimStatus.TIME_LIMIT:
+            return self.section_crossings is None
+        return self.status in (SimStatus.COMPLETED, SimStatus.TERMINAL)
 
     @property
     def ok(self) -> bool:
+        """``status is COMPLETED`` (all requested crossings; stricter than :attr:`success`)."""
         return self.status is SimStatus.COMPLETED
 
     @property
@@ -242,6 +259,232 @@ def _event_functions(
     return fns
 
 
+class _Run:
+    """State of one simulation between its steps.
+
+    Holds the trajectory pieces recorded so far, the current time, state and
+    mode, the fired events and, once set, the stop reason (``status``,
+    ``message``, ``terminal``). :func:`simulate` starts it with :meth:`start`,
+    calls :meth:`integrate_segment` until ``status`` is set and reads
+    :meth:`result`.
+    """
+
+    def __init__(
+        self,
+        system: HybridSystem,
+        p: np.ndarray,
+        opt: SimOptions,
+        t0: float,
+        section_crossings: int | None,
+        progress: Callable[[int], None] | None,
+    ) -> None:
+        self.system, self.p, self.opt = system, p, opt
+        self.t0, self.section_crossings, self.progress = t0, section_crossings, progress
+        self.section = system.section.transitions if system.section else frozenset()
+        self.modes: list[str] = []
+        self.ts: list[np.ndarray] = []
+        self.xs: list[np.ndarray] = []
+        self.mis: list[np.ndarray] = []
+        self.outs: list[np.ndarray] = []
+        self.events: list[Event] = []
+        self.t = t0
+        self.x = np.zeros(system.nx)
+        self.mode = ""
+        self.n_cross = 0
+        self.status: SimStatus | None = None
+        self.message = ""
+        self.terminal: str | None = None
+
+    # ------------------------------------------------------------ recording
+    def mode_id(self, m: str) -> int:
+        if m not in self.modes:
+            self.modes.append(m)
+        return self.modes.index(m)
+
+    def record(self, tt: np.ndarray, xx: np.ndarray, m: str) -> None:
+        """Append samples ``(tt, xx)`` in mode ``m`` with their outputs."""
+        c = compiled(self.system, m)
+        self.ts.append(tt)
+        self.xs.append(xx)
+        self.mis.append(np.full(len(tt), self.mode_id(m)))
+        if c.outputs_fast is not None:
+            c.outputs_fast.set(1, self.p)
+            out = c.outputs_fast.unary()
+            y = np.empty((len(tt), c.outputs_fast.f.nnz_out(0)))
+            for i, row in enumerate(xx):
+                y[i] = out(row)
+        else:
+            y = np.zeros((len(tt), 0))
+        self.outs.append(y)
+
+    def stop(self, status: SimStatus, message: str) -> None:
+        self.status, self.message = status, message
+
+    # --------------------------------------------------------------- events
+    def fire(self, c: _Compiled, k: int, m: str, xm: np.ndarray, tt: float):
+        """Apply event k of compiled mode c; return (new_mode, new_state, Event)."""
+        if k >= len(c.transitions):
+            term = c.terminals[k - len(c.transitions)]
+            return None, xm, Event(term.name, tt, m, None, xm.copy(), xm.copy(), {}, False, True)
+        tr = c.transitions[k]
+        xp = c.resets[tr.name](xm, self.p).copy()
+        is_sec = (m, tr.name) in self.section
+        ev = Event(tr.name, tt, m, tr.target, xm.copy(), xp.copy(), tr.info, is_sec)
+        return tr.target, xp, ev
+
+    def after_event(self, ev: Event) -> SimStatus | None:
+        """Book-keeping after an event; returns a stop status or None."""
+        opt, events = self.opt, self.events
+        events.append(ev)
+        if ev.terminal:
+            self.terminal = ev.name
+            term = next(tm for tm in self.system.terminals if tm.name == ev.name)
+            self.stop(SimStatus.TERMINAL, f"{term.message} at t = {ev.time:.6g} s")
+            return self.status
+        if ev.section and ev.time > self.t0:
+            self.n_cross += 1
+            if self.progress is not None:
+                self.progress(self.n_cross)
+        if len(events) >= opt.max_events:
+            self.stop(SimStatus.MAX_EVENTS, f"event budget of {opt.max_events} used up")
+            return self.status
+        if len(events) >= opt.zeno_events:
+            span = ev.time - events[-opt.zeno_events].time
+            if span <= opt.zeno_window:
+                self.stop(SimStatus.ZENO, (
+                    f"Zeno behaviour: {opt.zeno_events} events within {span:.3g} s "
+                    f"(<= {opt.zeno_window:g} s) ending with {ev.name} at t = {ev.time:.6g} s"))
+                return self.status
+        if self.section_crossings is not None and self.n_cross >= self.section_crossings:
+            self.stop(SimStatus.COMPLETED, f"{self.n_cross} section crossings")
+            return self.status
+        return None
+
+    def hot_guards(self, c: _Compiled, xx: np.ndarray) -> list[int]:
+        """Indices of guards that are zero at ``xx`` with a rate in their direction."""
+        g = c.guards(xx, self.p)
+        if not len(g):
+            return []
+        r = c.rates(xx, self.p)
+        tol = self.opt.guard_tol * max(1.0, np.max(np.abs(xx)))
+        return [k for k, d in enumerate(c.directions) if abs(g[k]) <= tol and d * r[k] > 0]
+
+    def settle(self, m: str, xx: np.ndarray, tt: float, fired: set[tuple[str, str]]):
+        """Fire guards that are zero with the right rate at the current instant.
+
+        ``fired`` holds the ``(mode, transition)`` pairs already fired at this
+        instant; each fires at most once per instant (a self-transition with the
+        identity reset leaves its guard on zero). Returns ``(mode, state, status)``.
+        """
+        for _ in range(self.opt.zeno_events + 1):
+            c = compiled(self.system, m)
+            n_tr = len(c.transitions)
+            hot = [
+                k for k in self.hot_guards(c, xx)
+                if k >= n_tr or (m, c.transitions[k].name) not in fired
+            ]
+            if not hot:
+                return m, xx, None
+            if hot[0] < n_tr:
+                fired.add((m, c.transitions[hot[0]].name))
+            new_m, new_x, ev = self.fire(c, hot[0], m, xx, tt)
+            st = self.after_event(ev)
+            if st is not None:
+                return m if new_m is None else new_m, new_x, st
+            m, xx = new_m, new_x
+        return m, xx, SimStatus.ZENO
+
+    def settle_instant(self, fired: set[tuple[str, str]]) -> None:
+        """:meth:`settle` at the current instant; stops with ``ZENO`` if events keep firing."""
+        self.mode, self.x, st = self.settle(self.mode, self.x, self.t, fired)
+        if st is SimStatus.ZENO and self.status is None:
+            self.stop(SimStatus.ZENO, f"events keep firing at t = {self.t:.6g} s")
+
+    # ---------------------------------------------------------------- steps
+    def start(self, x: np.ndarray, mode: str) -> None:
+        """Place the run at ``(x, mode)`` and fire the guards that are hot there."""
+        self.x, self.mode = x, mode
+        self.settle_instant(set())
+
+    def integrate_segment(self) -> None:
+        """Integrate the current mode to its first event (or ``t_max``) and handle it."""
+        opt, p, m, x = self.opt, self.p, self.mode, self.x
+        c = compiled(self.system, m)
+        c.rhs.set(1, p)
+        c.guards.set(1, p)
+        masked = frozenset(self.hot_guards(c, x))  # fired at this instant and still on zero
+        g0 = c.guards(x, p)
+        tol0 = opt.guard_tol * max(1.0, np.max(np.abs(x)))
+        waiting = frozenset(k for k in range(len(g0)) if abs(g0[k]) <= tol0) - masked
+
+        rhs = c.rhs.unary()
+
+        def fun(tt, y, rhs=rhs):
+            return rhs(y).copy()
+
+        try:
+            sol = solve_ivp(
+                fun,
+                (self.t, self.t0 + opt.t_max),
+                x,
+                method=opt.method,
+                rtol=opt.rtol,
+                atol=opt.atol,
+                max_step=opt.max_step,
+                events=_event_functions(c, self.t, masked, waiting),
+            )
+        except (ValueError, ArithmeticError) as exc:  # solver blew up numerically
+            self.stop(SimStatus.FAILED, f"integration failed in mode {m}: {exc}")
+            return
+        self.record(sol.t, sol.y.T, m)
+        if sol.status == -1:
+            self.stop(SimStatus.FAILED, f"integration failed in mode {m}: {sol.message}")
+            return
+        if sol.status == 0:
+            self.stop(SimStatus.TIME_LIMIT,
+                      f"time limit t_max = {opt.t_max:g} s reached in mode {m}")
+            return
+        self.handle_event(c, sol)
+
+    def handle_event(self, c: _Compiled, sol) -> None:
+        """Fire the earliest event of segment ``sol`` and the ones it makes hot."""
+        # earliest fired event (ties: definition order)
+        fired = [(te[0], k) for k, te in enumerate(sol.t_events) if len(te)]
+        te, k = min(fired)
+        xm = sol.y_events[k][0].copy()
+        self.t = float(te)
+        new_m, self.x, ev = self.fire(c, k, self.mode, xm, self.t)
+        if self.after_event(ev) is not None:
+            if new_m is not None:
+                self.mode = new_m
+            return
+        fired_now = {(self.mode, c.transitions[k].name)}
+        self.mode = new_m
+        self.record(np.array([self.t]), self.x[None, :], self.mode)
+        self.settle_instant(fired_now)
+
+    def result(self) -> SimulationResult:
+        if not self.ts:
+            self.record(np.array([self.t]), self.x[None, :], self.mode)
+        outputs_all = np.vstack(self.outs) if self.outs else np.zeros((0, 0))
+        return SimulationResult(
+            system=self.system,
+            params=self.p,
+            status=self.status,
+            message=self.message,
+            t=np.concatenate(self.ts),
+            x=np.vstack(self.xs),
+            mode_index=np.concatenate(self.mis),
+            modes=self.modes,
+            outputs={n: outputs_all[:, i] for i, n in enumerate(self.system.output_names)},
+            events=self.events,
+            terminal=self.terminal,
+            final_mode=self.mode,
+            state_names=self.system.state_names,
+            section_crossings=self.section_crossings,
+        )
+
+
 def simulate(
     system: HybridSystem,
     x0: Sequence[float],
@@ -289,194 +532,12 @@ def simulate(
         raise StateError(
             f"initial state must be {system.nx} finite numbers {system.state_names}, got {x0!r}"
         )
-    system.modes  # noqa: B018 - mode validity is checked by compiled()
     if mode not in system.modes:
         raise ModelError(f"unknown mode {mode!r}; modes are {list(system.modes)}")
     if section_crossings is not None and section_crossings < 0:
         raise StateError(f"section_crossings must be >= 0, got {section_crossings}")
-    section = system.section.transitions if system.section else frozenset()
-
-    modes: list[str] = []
-    ts: list[np.ndarray] = []
-    xs: list[np.ndarray] = []
-    mis: list[np.ndarray] = []
-    outs: list[np.ndarray] = []
-    events: list[Event] = []
-    t = float(t0)
-    n_cross = 0
-    status, message, terminal = None, "", None
-
-    def mode_id(m: str) -> int:
-        if m not in modes:
-            modes.append(m)
-        return modes.index(m)
-
-    def record(tt, xx, m):
-        c = compiled(system, m)
-        ts.append(tt)
-        xs.append(xx)
-        mis.append(np.full(len(tt), mode_id(m)))
-        if c.outputs_fast is not None:
-            c.outputs_fast.set(1, p)
-            out = c.outputs_fast.unary()
-            y = np.empty((len(tt), c.outputs_fast.f.nnz_out(0)))
-            for i, row in enumerate(xx):
-                y[i] = out(row)
-        else:
-            y = np.zeros((len(tt), 0))
-        outs.append(y)
-
-    def fire(c: _Compiled, k: int, m: str, xm: np.ndarray, tt: float):
-        """Apply event k of compiled mode c; return (new_mode, new_state, Event)."""
-        nonlocal n_cross
-        if k >= len(c.transitions):
-            term = c.terminals[k - len(c.transitions)]
-            return None, xm, Event(term.name, tt, m, None, xm.copy(), xm.copy(), {}, False, True)
-        tr = c.transitions[k]
-        xp = c.resets[tr.name](xm, p).copy()
-        is_sec = (m, tr.name) in section
-        ev = Event(tr.name, tt, m, tr.target, xm.copy(), xp.copy(), tr.info, is_sec)
-        return tr.target, xp, ev
-
-    def after_event(ev: Event) -> str | None:
-        """Book-keeping after an event; returns a stop status or None."""
-        nonlocal n_cross, status, message, terminal
-        events.append(ev)
-        if ev.terminal:
-            status, terminal = SimStatus.TERMINAL, ev.name
-            term = next(tm for tm in system.terminals if tm.name == ev.name)
-            message = f"{term.message} at t = {ev.time:.6g} s"
-            return status
-        if ev.section and ev.time > t0:
-            n_cross += 1
-            if progress is not None:
-                progress(n_cross)
-        if len(events) >= opt.max_events:
-            status, message = SimStatus.MAX_EVENTS, f"event budget of {opt.max_events} used up"
-            return status
-        if len(events) >= opt.zeno_events:
-            span = ev.time - events[-opt.zeno_events].time
-            if span <= opt.zeno_window:
-                status = SimStatus.ZENO
-                message = (
-                    f"Zeno behaviour: {opt.zeno_events} events within {span:.3g} s "
-                    f"(<= {opt.zeno_window:g} s) ending with {ev.name} at t = {ev.time:.6g} s"
-                )
-                return status
-        if section_crossings is not None and n_cross >= section_crossings:
-            status = SimStatus.COMPLETED
-            message = f"{n_cross} section crossings"
-            return status
-        return None
-
-    def hot_guards(c: _Compiled, xx: np.ndarray) -> list[int]:
-        """Indices of guards that are zero at ``xx`` with a rate in their direction."""
-        g = c.guards(xx, p)
-        if not len(g):
-            return []
-        r = c.rates(xx, p)
-        tol = opt.guard_tol * max(1.0, np.max(np.abs(xx)))
-        return [k for k, d in enumerate(c.directions) if abs(g[k]) <= tol and d * r[k] > 0]
-
-    def settle(m: str, xx: np.ndarray, tt: float, fired: set[tuple[str, str]]):
-        """Fire guards that are zero with the right rate at the current instant.
-
-        ``fired`` holds the ``(mode, transition)`` pairs already fired at this
-        instant; each fires at most once per instant (a self-transition with the
-        identity reset leaves its guard on zero).
-        """
-        for _ in range(opt.zeno_events + 1):
-            c = compiled(system, m)
-            n_tr = len(c.transitions)
-            hot = [
-                k for k in hot_guards(c, xx)
-                if k >= n_tr or (m, c.transitions[k].name) not in fired
-            ]
-            if not hot:
-                return m, xx, None
-            if hot[0] < n_tr:
-                fired.add((m, c.transitions[hot[0]].name))
-            new_m, new_x, ev = fire(c, hot[0], m, xx, tt)
-            st = after_event(ev)
-            if st is not None:
-                return m if new_m is None else new_m, new_x, st
-            m, xx = new_m, new_x
-        return m, xx, SimStatus.ZENO
-
-    m = mode
-    m, x, st = settle(m, x, t, set())
-    if st is SimStatus.ZENO and status is None:
-        status, message = SimStatus.ZENO, f"events keep firing at t = {t:.6g} s"
-    while status is None:
-        c = compiled(system, m)
-        c.rhs.set(1, p)
-        c.guards.set(1, p)
-        masked = frozenset(hot_guards(c, x))  # fired at this instant and still on zero
-        g0 = c.guards(x, p)
-        tol0 = opt.guard_tol * max(1.0, np.max(np.abs(x)))
-        waiting = frozenset(k for k in range(len(g0)) if abs(g0[k]) <= tol0) - masked
-
-        rhs = c.rhs.unary()
-
-        def fun(tt, y, rhs=rhs):
-            return rhs(y).copy()
-
-        try:
-            sol = solve_ivp(
-                fun,
-                (t, t0 + opt.t_max),
-                x,
-                method=opt.method,
-                rtol=opt.rtol,
-                atol=opt.atol,
-                max_step=opt.max_step,
-                events=_event_functions(c, t, masked, waiting),
-            )
-        except (ValueError, ArithmeticError) as exc:  # solver blew up numerically
-            status, message = SimStatus.FAILED, f"integration failed in mode {m}: {exc}"
-            break
-        record(sol.t, sol.y.T, m)
-        if sol.status == -1:
-            status, message = SimStatus.FAILED, f"integration failed in mode {m}: {sol.message}"
-            break
-        if sol.status == 0:
-            status = SimStatus.TIME_LIMIT
-            message = f"time limit t_max = {opt.t_max:g} s reached in mode {m}"
-            break
-        # earliest fired event (ties: definition order)
-        fired = [(te[0], k) for k, te in enumerate(sol.t_events) if len(te)]
-        te, k = min(fired)
-        xm = sol.y_events[k][0].copy()
-        t = float(te)
-        new_m, x, ev = fire(c, k, m, xm, t)
-        if after_event(ev) is not None:
-            if new_m is not None:
-                m = new_m
-            break
-        fired_now = {(m, c.transitions[k].name)}
-        m = new_m
-        record(np.array([t]), x[None, :], m)
-        m, x, st = settle(m, x, t, fired_now)
-        if st is not None:
-            if st is SimStatus.ZENO and status is None:
-                status, message = st, f"events keep firing at t = {t:.6g} s"
-            break
-
-    if not ts:
-        record(np.array([t]), x[None, :], m)
-    outputs_all = np.vstack(outs) if outs else np.zeros((0, 0))
-    return SimulationResult(
-        system=system,
-        params=p,
-        status=status,
-        message=message,
-        t=np.concatenate(ts),
-        x=np.vstack(xs),
-        mode_index=np.concatenate(mis),
-        modes=modes,
-        outputs={n: outputs_all[:, i] for i, n in enumerate(system.output_names)},
-        events=events,
-        terminal=terminal,
-        final_mode=m,
-        state_names=system.state_names,
-    )
+    run = _Run(system, p, opt, float(t0), section_crossings, progress)
+    run.start(x, mode)
+    while run.status is None:
+        run.integrate_segment()
+    return run.result()
