@@ -30,7 +30,7 @@ from bench_fixed_point import PARAMS, PlainReturnMap, fd_jacobian  # noqa: E402
 from edubot_opt_problems.edubot import EDUBOT, edubot_model  # noqa: E402
 from scipy.optimize import root  # noqa: E402
 
-from edubot_opt.continuation.engine import ContinuationOptions, continue_gait  # noqa: E402
+from edubot_opt.continuation import ContinuationOptions, continue_gait  # noqa: E402
 from edubot_opt.orbit.gaits import solve_gait  # noqa: E402
 
 K1_START, K1_END = 1000.0, 1190.0

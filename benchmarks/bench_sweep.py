@@ -35,7 +35,7 @@ import time
 import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model
 
-from edubot_opt.continuation.engine import orbit_measures
+from edubot_opt.continuation import orbit_measures
 from edubot_opt.study.sweep import (
     GaitSpec,
     GridAxis,

@@ -36,8 +36,8 @@ from edubot_opt_problems.rimless_wheel import (
     rimless_wheel_model,
 )
 
+from edubot_opt.continuation import ContinuationOptions, continue_gait
 from edubot_opt.continuation.detection import unstable_count
-from edubot_opt.continuation.engine import ContinuationOptions, continue_gait
 from edubot_opt.orbit.gaits import solve_gait
 from edubot_opt.orbit.transcription import TranscriptionOptions
 from edubot_opt.sim.returnmap import ReturnMap

@@ -369,7 +369,7 @@ def test_unreachable_scheduler_is_a_clear_error():
 def test_maps_of_a_sweep(rw_full, tmp_path):
     from edubot_opt_problems.rimless_wheel import RIMLESS_WHEEL
 
-    from edubot_opt.continuation.engine import continue_gait
+    from edubot_opt.continuation import continue_gait
     from edubot_opt.orbit.gaits import solve_gait
     from edubot_opt.orbit.transcription import TranscriptionOptions
     from edubot_opt.viz.sweep import (

@@ -1020,7 +1020,7 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
     branches = []
     if not quick and dom.found:
         say("continuation in k1")
-        from edubot_opt.continuation.engine import continue_gait
+        from edubot_opt.continuation import continue_gait
 
         with _Timer(timings, "continuation"):
             for to in (params["k2"], 0.5 * params["k1"]):
