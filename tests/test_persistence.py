@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from edubot_opt_problems.edubot import EDUBOT, edubot_model
 
-from edubot_opt.continuation.engine import ContinuationOptions, continue_gait
+from edubot_opt.continuation import BranchStatus, ContinuationOptions, continue_gait
 from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.io.persistence import (
     SCHEMA,
@@ -214,6 +214,36 @@ def test_missing_key_rejected(saved):
     _rewrite(saved, edit)
     with pytest.raises(PersistenceError,
                        match=r"payload\.points\[2\]: missing key 'durations'"):
+        load_branch(saved)
+
+
+def test_multipliers_written_with_abs_and_read_without(half, saved):
+    doc = json.loads(saved.read_text())
+    m = doc["payload"]["points"][0]["multipliers"][0]
+    z = complex(half.points[0].multipliers[0])
+    assert m == {"re": z.real, "im": z.imag, "abs": abs(z)}
+
+    def edit(doc):  # a file written before multipliers carried "abs"
+        for pt in doc["payload"]["points"]:
+            for m in pt["multipliers"]:
+                del m["abs"]
+        doc["sha256"] = _digest(doc["payload"])
+
+    _rewrite(saved, edit)
+    old = load_branch(saved)
+    for p, q in zip(half.points, old.points, strict=True):
+        assert np.array_equal(p.multipliers, q.multipliers)
+
+
+def test_status_loaded_as_enum_and_unknown_rejected(half, saved):
+    assert load_branch(saved).status is BranchStatus.COMPLETED and half.success
+
+    def edit(doc):
+        doc["payload"]["status"] = "exploded"
+        doc["sha256"] = _digest(doc["payload"])
+
+    _rewrite(saved, edit)
+    with pytest.raises(PersistenceError, match=r"payload\.status: 'exploded' is not one of"):
         load_branch(saved)
 
 

@@ -20,11 +20,12 @@ e.g. ``{'family': 'edubot', 'variant': 'damped', ...}``); a factory registered
 with :func:`register_model_factory` for its ``family`` rebuilds the model from
 it. Every point stores its parameter value, event sequence, touchdown state
 ``z0``, chart coordinates ``q0``, durations, period, Floquet multipliers
-(``re``/``im``), stability, spectral radius, error estimate, residual, orbit
-measures, shooting nodes, decision vector ``w`` and tangent. Floats are
-written with :func:`repr` precision, so they load back bit for bit; the
-non-finite ones (a NaN error estimate of an unverified special point) are
-written as ``{"$float": "NaN"}`` to keep the file strict JSON.
+(``re``, ``im`` and ``abs``, which is redundant and optional on load),
+stability, spectral radius, error estimate, residual, orbit measures,
+shooting nodes, decision vector ``w`` and tangent. Floats are written with
+:func:`repr` precision, so they load back bit for bit; the non-finite ones (a
+NaN error estimate of an unverified special point) are written as
+``{"$float": "NaN"}`` to keep the file strict JSON.
 
 The canonical JSON of the payload (sorted keys, no whitespace, ASCII) is
 hashed with SHA-256: a file changed by hand or damaged on disk is rejected on
@@ -50,15 +51,17 @@ from pathlib import Path
 
 import numpy as np
 
-from edubot_opt.continuation.engine import (
+from edubot_opt.continuation import (
     Branch,
     BranchPoint,
+    BranchStatus,
     ContinuationOptions,
     SpecialPoint,
     continue_gait,
 )
 from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.core.files import write_atomic
+from edubot_opt.core.jsonio import multiplier_record
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.model.registry import model_from_info, register_model_factory
 from edubot_opt.orbit.solve import GaitSolver, SolveOptions
@@ -130,6 +133,17 @@ def _digest(payload) -> str:
     return hashlib.sha256(_canonical(payload)).hexdigest()
 
 
+def _multiplier_doc(z: complex) -> dict:
+    """:func:`multiplier_record` of ``z``, with non-finite parts kept (not null).
+
+    The reader needs ``re`` and ``im`` back bit for bit; ``_encode`` writes the
+    non-finite ones with its lossless marker. ``abs`` is for readers of the
+    file and is ignored on load (files without it load the same).
+    """
+    exact = {"re": z.real, "im": z.imag, "abs": abs(z)}
+    return {k: float(exact[k]) if v is None else v for k, v in multiplier_record(z).items()}
+
+
 def _point_doc(p: BranchPoint) -> dict:
     mult = np.asarray(p.multipliers, complex)
     return {
@@ -139,7 +153,7 @@ def _point_doc(p: BranchPoint) -> dict:
         "section": np.asarray(p.q0, float),
         "durations": np.asarray(p.durations, float),
         "period": float(p.period),
-        "multipliers": [{"re": float(z.real), "im": float(z.imag)} for z in mult],
+        "multipliers": [_multiplier_doc(complex(z)) for z in mult],
         "stable": bool(p.stable),
         "spectral_radius": float(p.spectral_radius),
         "error_estimate": float(p.error_estimate),
@@ -225,7 +239,7 @@ def branch_document(branch: Branch, system: HybridSystem | None = None) -> dict:
         "target": None if branch.target is None else float(branch.target),
         "energy": None if branch.energy is None else float(branch.energy),
         "energy_output": ctx["energy_output"],
-        "status": branch.status,
+        "status": branch.status.value,
         "message": branch.message,
         "options": asdict(branch.options),
         "transcription": dict(branch.transcription),
@@ -313,6 +327,14 @@ class _Reader:
         except (EdubotOptError, TypeError) as exc:
             raise self.error(f"{where}.{key}", str(exc)) from exc
 
+    def status(self, d, where: str) -> BranchStatus:
+        v = self.text(d, "status", where)
+        try:
+            return BranchStatus(v)
+        except ValueError:
+            raise self.error(f"{where}.status", f"{v!r} is not one of "
+                             f"{[s.value for s in BranchStatus]}") from None
+
     def point(self, d, where: str, nx: int | None) -> BranchPoint:
         if not isinstance(d, dict):
             raise self.error(where, "expected an object")
@@ -386,7 +408,7 @@ def _check_document(doc, source: str) -> dict:
 
 
 def branch_from_document(doc, source: str = "<document>") -> Branch:
-    """Rebuild a :class:`~edubot_opt.continuation.engine.Branch` from a parsed branch document.
+    """Rebuild a :class:`~edubot_opt.continuation.branch.Branch` from a parsed branch document.
 
     Parameters
     ----------
@@ -445,7 +467,7 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
         options=r.options(payload, "options", w, ContinuationOptions),
         points=points,
         special_points=specials,
-        status=r.text(payload, "status", w),
+        status=r.status(payload, w),
         message=r.text(payload, "message", w),
         target=r.num(payload, "target", w, optional=True),
         energy=r.num(payload, "energy", w, optional=True),
@@ -603,7 +625,7 @@ def resume_branch(
     to
         Target parameter value; by default the branch's stored target.
     options
-        :class:`~edubot_opt.continuation.engine.ContinuationOptions`; by default the
+        :class:`~edubot_opt.continuation.branch.ContinuationOptions`; by default the
         stored ones. With ``scale = 0`` the arclength is scaled by the branch's
         first parameter value, as in the original run; the bound on sequence
         changes counts those the branch already went through.
@@ -646,6 +668,6 @@ def resume_branch(
         branch.special_points.pop()
     target = to if to is not None else branch.target
     branch.target, branch.options = target, opt
-    branch.status, branch.message = "running", ""
+    branch.status, branch.message = BranchStatus.RUNNING, ""
     return continue_gait(sol, branch.param, to=target, options=run, progress=progress,
                          branch=branch, on_point=on_point)
