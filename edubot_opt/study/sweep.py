@@ -67,7 +67,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from enum import IntEnum
+from enum import Enum, IntEnum
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +81,7 @@ from edubot_opt.core.errors import (
     PersistenceError,
 )
 from edubot_opt.core.files import write_atomic
+from edubot_opt.core.jsonio import to_jsonable
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.model.presets import get_preset
@@ -88,8 +89,8 @@ from edubot_opt.orbit.solve import GaitSolution, SolveOptions
 from edubot_opt.orbit.transcription import TranscriptionOptions
 
 __all__ = [
-    "Status", "GridAxis", "Tie", "GaitSpec", "SweepProblem", "SweepOptions", "SweepProgress",
-    "PointOutcome", "SweepResult", "SweepMismatchError", "run_sweep", "load_sweep",
+    "Status", "SweepStatus", "GridAxis", "Tie", "GaitSpec", "SweepProblem", "SweepOptions",
+    "SweepProgress", "PointOutcome", "SweepResult", "SweepMismatchError", "run_sweep", "load_sweep",
     "save_sweep", "parse_grid", "parse_tie", "SCHEMA", "SCHEMA_VERSION",
 ]
 
@@ -118,6 +119,13 @@ class Status(IntEnum):
     @property
     def label(self) -> str:
         return self.name.lower()
+
+
+class SweepStatus(str, Enum):
+    """How a :func:`run_sweep` call ended."""
+
+    COMPLETE = "complete"  #: every grid point has a result
+    PARTIAL = "partial"  #: stopped at ``max_points`` (run again with the same file to go on)
 
 
 class SweepMismatchError(PersistenceError):
@@ -427,7 +435,7 @@ class SweepProblem:
     def document(self) -> dict:
         """Plain-data description a worker rebuilds the problem from (and the file records)."""
         return {
-            "model": {"name": self.system.name, "info": _plain(self.system.info)},
+            "model": {"name": self.system.name, "info": to_jsonable(self.system.info)},
             "gait": self.gait.to_dict(),
             "params": dict(self.params),
             "preset": self.preset,
@@ -437,12 +445,6 @@ class SweepProblem:
             "solve_options": asdict(self.solve_options),
             "roll_state": self.roll_state,
         }
-
-
-def _plain(obj):
-    """JSON-ready copy (tuples to lists, numpy scalars to Python)."""
-    return json.loads(json.dumps(obj, default=lambda o: o.item() if hasattr(o, "item")
-                                 else list(o)))
 
 
 # ================================================================== options
@@ -603,6 +605,53 @@ class PointOutcome:
     measures: Mapping[str, float] = field(default_factory=dict)
     solve_time: float = math.nan
 
+    @property
+    def success(self) -> bool:
+        """The gait was found here (``status`` is ``CONVERGED``)."""
+        return self.status == Status.CONVERGED
+
+
+class _Attempts:
+    """The solves tried at one grid point: their notes, errors and the best failure."""
+
+    def __init__(self, accept: Callable[[GaitSolution], str | None]) -> None:
+        self.accept = accept
+        self.notes: list[str] = []
+        self.errors: list[str] = []
+        self.best: tuple[int, GaitSolution, int] | None = None  # (rank, solution, seed index)
+        self.count = 0
+
+    def best_from(self, seed_index: int) -> GaitSolution | None:
+        """The best failed solution so far if it came from seed ``seed_index``."""
+        return self.best[1] if self.best is not None and self.best[2] == seed_index else None
+
+    def consider(self, sol: GaitSolution, seed_index: int, what: str) -> GaitSolution | None:
+        """``sol`` if it is the gait, else ``None`` (noted, and kept if the best failure)."""
+        why = self.accept(sol)
+        if why is None:
+            return sol
+        self.notes.append(f"{what}: {why}")
+        rank = 0 if sol.converged else 1  # converged-but-inadmissible beats unconverged
+        if self.best is None or rank < self.best[0]:
+            self.best = (rank, sol, seed_index)
+        return None
+
+    def attempt(self, fn: Callable[[], GaitSolution], seed_index: int,
+                what: str) -> GaitSolution | None:
+        """Run one solve; exceptions are notes (and errors), not failures of the sweep."""
+        self.count += 1
+        try:
+            return self.consider(fn(), seed_index, what)
+        except (GaitNotFoundError, ModelError, NoReturnError) as exc:
+            # a seed that gives no guess (the orbit does not return, a scheduled guard
+            # never fires) is an ordinary failure of that attempt
+            self.notes.append(f"{what}: {' '.join(str(exc).split())}")
+        except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+            text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            self.notes.append(f"{what}: {text}")
+            self.errors.append(text)
+        return None
+
 
 class _Worker:
     """A rebuilt problem with its solvers (one per worker process and problem)."""
@@ -649,49 +698,35 @@ class _Worker:
     def _reposed(self, p, q, energy, old, failed: GaitSolution | None):
         """``(how, thunk)`` of solves in the event words the gait may have changed to.
 
-        As at a sequence change of a continuation: the word simulated from ``q``
-        (the failed solution's section state if it converged, else the
+        As at a sequence change of a continuation
+        (:func:`~edubot_opt.continuation.sequence.reposings`): the word simulated
+        from ``q`` (the failed solution's section state if it converged, else the
         neighbour's) and its closed form, and, after an admissibility failure,
         the old word with two events swapped or the unscheduled event moved forward.
         """
-        from edubot_opt.continuation.engine import reposed_words
-        from edubot_opt.orbit.gaits import discover, forced_guess
-        from edubot_opt.orbit.transcription import Schedule, choose_nodes, guess_from_simulation
+        from edubot_opt.continuation.sequence import reposings
 
-        closing = self.transcription.closing
-        try:
-            found = discover(self.system, p, q, mirrored=closing == "symmetry")
-        except NoReturnError:
-            found = None
         adm = failed.admissibility if failed is not None and failed.converged else None
-        words = reposed_words(self.system, tuple(old), adm.kind if adm else "",
-                              adm.segment if adm else None, adm.guard if adm else None,
-                              closing, found)
-        seen = {tuple(old)}
+        found = reposings(self.system, p, q, tuple(old), self.transcription.closing,
+                          adm.kind if adm else "", adm.segment if adm else None,
+                          adm.guard if adm else None)
         fe = self.gait.first_event
+        energy_name = self.energy_output if energy is not None else None
+        verify = True if self.verify == "full" else "fast"
+
+        def solver_for(events, nodes):
+            return self.solver(events, nodes, energy)
+
         out = []
-        for how, word, disc in words:
-            if word in seen or (fe is not None and word[0] != fe):
-                continue
-            seen.add(word)
-            try:
-                schedule = Schedule.from_sequence(self.system, word, closing)
-            except ModelError:
+        for rp in found:
+            if fe is not None and rp.word[0] != fe:
                 continue
 
-            def run(schedule=schedule, disc=disc):
-                if disc is not None and disc.sequence[: len(schedule.events)] == schedule.events:
-                    guess = guess_from_simulation(schedule, disc.simulation)
-                else:
-                    guess = forced_guess(self.system, schedule, p, q)
-                energy_name = self.energy_output if energy is not None else None
-                nodes = choose_nodes(self.system, schedule.modes, guess, p, self.transcription,
-                                     energy_name)
-                solver = self.solver(schedule.events, nodes, energy)
-                return solver.solve(p, solver.bvp.pack_guess(guess), energy=energy,
-                                    verify=True if self.verify == "full" else "fast")
+            def run(rp=rp):
+                return rp.solve(self.system, p, q, self.transcription, energy_name, energy,
+                                solver_for, verify)
 
-            out.append((f"{how} {' '.join(word)}", run))
+            out.append((f"{rp.how} {' '.join(rp.word)}", run))
         return out
 
     def _scratch(self, p, energy) -> GaitSolution:
@@ -731,104 +766,84 @@ class _Worker:
         return sol
 
     def solve(self, task: _Task) -> PointOutcome:
+        """Try the task's seeds in order (then the fallback); the first accepted solve wins."""
         t0 = time.perf_counter()
-        notes: list[str] = []
-        best: tuple[int, GaitSolution, int] | None = None  # (rank, solution, seed index)
-        errors: list[str] = []
-        attempts = 0
-        verify = True if self.verify == "full" else "fast"
-
-        def consider(sol: GaitSolution, seed_index: int, what: str):
-            nonlocal best
-            why = self._accept(sol)
-            if why is None:
-                return sol
-            notes.append(f"{what}: {why}")
-            rank = 0 if sol.converged else 1  # converged-but-inadmissible beats unconverged
-            if best is None or rank < best[0]:
-                best = (rank, sol, seed_index)
-            return None
-
-        def attempt(fn, seed_index: int, what: str):
-            nonlocal attempts
-            attempts += 1
-            try:
-                return consider(fn(), seed_index, what)
-            except (GaitNotFoundError, ModelError, NoReturnError) as exc:
-                # a seed that gives no guess (the orbit does not return, a scheduled guard
-                # never fires) is an ordinary failure of that attempt
-                notes.append(f"{what}: {' '.join(str(exc).split())}")
-            except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
-                text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-                notes.append(f"{what}: {text}")
-                errors.append(text)
-            return None
-
-        found = None
-        seed_used = SEED_NONE
+        tries = _Attempts(self._accept)
+        found, seed_used = None, SEED_NONE
         for seed in task.seeds:
             if seed.kind == "scratch":
-                found = attempt(lambda: self._scratch(task.p, task.energy), SEED_SCRATCH,
-                                f"from scratch ({self.gait.name})")
-                if found is not None:
-                    seed_used = SEED_SCRATCH
-                    break
-                continue
-            what = f"from neighbour {seed.index}"
-            solver = self.solver(seed.sequence, seed.nodes, task.energy)
-            found = attempt(lambda s=seed, solver=solver: solver.solve(
-                task.p, s.w, energy=task.energy, verify=verify), seed.index, what)
-            direct = best[1] if best is not None and best[2] == seed.index else None
-            if found is None and self.substeps and seed.p is not None and not (
-                    direct is not None and direct.converged):
-                # one grid step may be too far for Newton near a border: walk there in
-                # sub-steps (natural-parameter continuation), each from the last
-                found = attempt(lambda s=seed, solver=solver: self._walk(solver, s, task, verify),
-                                seed.index, f"{what} in {self.substeps} sub-steps")
-            if found is None and self.rediscover:
-                # the gait may have changed its event sequence here
-                failed = best[1] if best is not None and best[2] == seed.index else None
-                q = failed.q0 if failed is not None and failed.converged else seed.q0
-                try:
-                    tries = self._reposed(task.p, q, task.energy, seed.sequence, failed)
-                except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
-                    tries = []
-                    notes.append(f"{what}, re-posing: {type(exc).__name__}: {exc}")
-                for how, run in tries:
-                    found = attempt(run, seed.index, f"{what}, re-posed as {how}")
-                    if found is not None:
-                        break
+                found = tries.attempt(lambda: self._scratch(task.p, task.energy), SEED_SCRATCH,
+                                      f"from scratch ({self.gait.name})")
+            else:
+                found = self._from_neighbour(seed, task, tries)
             if found is not None:
-                seed_used = seed.index
+                seed_used = seed.index if seed.kind != "scratch" else SEED_SCRATCH
                 break
         if found is None and task.fallback and not any(s.kind == "scratch" for s in task.seeds):
-            found = attempt(lambda: self._scratch(task.p, task.energy), SEED_SCRATCH,
-                            f"fallback from scratch ({self.gait.name})")
+            found = tries.attempt(lambda: self._scratch(task.p, task.energy), SEED_SCRATCH,
+                                  f"fallback from scratch ({self.gait.name})")
             if found is not None:
                 seed_used = SEED_SCRATCH
-        elapsed = time.perf_counter() - t0
         if found is not None:
+            return self._converged(task, found, seed_used, tries.count, t0)
+        return self._not_found(task, tries, t0)
+
+    def _from_neighbour(self, seed: _Seed, task: _Task, tries: _Attempts) -> GaitSolution | None:
+        """Solve from a neighbour: directly, in sub-steps, then re-posed in a new word."""
+        verify = True if self.verify == "full" else "fast"
+        what = f"from neighbour {seed.index}"
+        solver = self.solver(seed.sequence, seed.nodes, task.energy)
+        found = tries.attempt(lambda: solver.solve(task.p, seed.w, energy=task.energy,
+                                                   verify=verify), seed.index, what)
+        direct = tries.best_from(seed.index)
+        if found is None and self.substeps and seed.p is not None and not (
+                direct is not None and direct.converged):
+            # one grid step may be too far for Newton near a border: walk there in
+            # sub-steps (natural-parameter continuation), each from the last
+            found = tries.attempt(lambda: self._walk(solver, seed, task, verify), seed.index,
+                                  f"{what} in {self.substeps} sub-steps")
+        if found is None and self.rediscover:
+            # the gait may have changed its event sequence here
+            failed = tries.best_from(seed.index)
+            q = failed.q0 if failed is not None and failed.converged else seed.q0
             try:
-                return self._outcome(task, found, Status.CONVERGED, found.message, seed_used,
-                                     attempts, t0)
-            except Exception as exc:  # noqa: BLE001 - e.g. a grazing event in the multipliers
-                text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-                return PointOutcome(task.index, Status.FAILED,
-                                    f"converged, but its analysis failed: {text}",
-                                    seed_from=seed_used, attempts=attempts, solve_time=elapsed)
-        reason = "; ".join(notes) or "no seed"
-        if best is not None and best[1].converged:
-            return self._outcome(task, best[1], Status.INADMISSIBLE, reason, best[2], attempts,
-                                 t0)
-        status = Status.FAILED if errors else Status.NO_GAIT
+                reposed = self._reposed(task.p, q, task.energy, seed.sequence, failed)
+            except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+                reposed = []
+                tries.notes.append(f"{what}, re-posing: {type(exc).__name__}: {exc}")
+            for how, run in reposed:
+                found = tries.attempt(run, seed.index, f"{what}, re-posed as {how}")
+                if found is not None:
+                    break
+        return found
+
+    def _converged(self, task: _Task, found: GaitSolution, seed_used: int, attempts: int,
+                   t0: float) -> PointOutcome:
+        elapsed = time.perf_counter() - t0
+        try:
+            return self._outcome(task, found, Status.CONVERGED, found.message, seed_used,
+                                 attempts, t0)
+        except Exception as exc:  # noqa: BLE001 - e.g. a grazing event in the multipliers
+            text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            return PointOutcome(task.index, Status.FAILED,
+                                f"converged, but its analysis failed: {text}",
+                                seed_from=seed_used, attempts=attempts, solve_time=elapsed)
+
+    def _not_found(self, task: _Task, tries: _Attempts, t0: float) -> PointOutcome:
+        elapsed = time.perf_counter() - t0
+        reason = "; ".join(tries.notes) or "no seed"
+        if tries.best is not None and tries.best[1].converged:
+            return self._outcome(task, tries.best[1], Status.INADMISSIBLE, reason,
+                                 tries.best[2], tries.count, t0)
+        status = Status.FAILED if tries.errors else Status.NO_GAIT
         # a point only tried from scratch stays open to seeds from converged neighbours
         scratch = bool(task.seeds) and all(s.kind == "scratch" for s in task.seeds)
         return PointOutcome(task.index, status, reason,
-                            seed_from=SEED_SCRATCH if scratch else SEED_NONE, attempts=attempts,
-                            solve_time=elapsed)
+                            seed_from=SEED_SCRATCH if scratch else SEED_NONE,
+                            attempts=tries.count, solve_time=elapsed)
 
     def _outcome(self, task, sol: GaitSolution, status, message, seed_from, attempts, t0):
-        from edubot_opt.continuation.engine import orbit_measures
+        from edubot_opt.continuation.step import orbit_measures
 
         kw = {}
         if status is Status.CONVERGED:
@@ -1300,6 +1315,8 @@ class SweepResult:
         Wall time of this call (s), backend start-up included.
     backend, workers
         Where the points were solved.
+    success, status, message
+        Whether every point has a result (:class:`SweepStatus`), and the counts in words.
     """
 
     dataset: object
@@ -1311,6 +1328,20 @@ class SweepResult:
     elapsed: float
     backend: str
     workers: int
+
+    @property
+    def status(self) -> SweepStatus:
+        return SweepStatus.COMPLETE if self.complete else SweepStatus.PARTIAL
+
+    @property
+    def success(self) -> bool:
+        """Every grid point has a result (whatever it is: see :meth:`counts`)."""
+        return self.complete
+
+    @property
+    def message(self) -> str:
+        counts = ", ".join(f"{v} {k}" for k, v in self.counts().items() if v)
+        return f"{self.status.value}: {counts or 'no points'}"
 
     def counts(self) -> dict[str, int]:
         """Points per status label."""
@@ -1434,6 +1465,182 @@ def _chunks(items: list, n_chunks: int) -> list[list]:
     return [list(c) for c in np.array_split(np.array(items, dtype=object), n_chunks) if len(c)]
 
 
+def _grid_parameters(problem: SweepProblem, axes, ties, store: _Store):
+    """Every point's parameter vector and energy, validated before any work."""
+    n, shape = store.n, store.shape
+    P = np.empty((n, problem.system.np))
+    energies: list[float | None] = [problem.energy] * n
+    for i in range(n):
+        vals = _point_values(axes, ties, shape, i)
+        try:
+            P[i] = problem.values(vals)
+        except ParameterError as exc:  # one line names the bad value
+            where = ", ".join(f"{k} = {v:g}" for k, v in vals.items())
+            raise ParameterError(f"grid point {where}: {exc}") from None
+        if "energy" in vals:
+            energies[i] = float(vals["energy"])
+    return P, energies
+
+
+def _open_output(out, store: _Store) -> Path | None:
+    """The output path, checked; the points of an existing file are loaded into ``store``."""
+    path = None if out is None else Path(out)
+    if path is not None:
+        if path.is_dir():
+            raise PersistenceError(f"output {str(path)!r} is a directory; give a file name")
+        if str(path.parent) and not path.parent.is_dir():
+            raise PersistenceError(f"output {str(path)!r}: the directory "
+                                   f"{str(path.parent)!r} does not exist")
+        if path.exists():
+            ds_old = load_sweep(path)
+            _check_same(ds_old, store, path)
+            store.load(ds_old)
+    return path
+
+
+def _make_backend(name: str, opt: SweepOptions, doc: dict, client, executor):
+    if name == "serial":
+        return _SerialBackend()
+    if name == "processes":
+        backend = _PoolBackend(opt.n_workers(), executor)
+        backend.warm(doc)
+        return backend
+    return _DaskBackend(opt.scheduler, client, opt.connect_timeout)
+
+
+class _Sweep:
+    """The fronts of one :func:`run_sweep` call over a store, and their book-keeping."""
+
+    def __init__(self, store: _Store, P: np.ndarray, energies: list, start_pts: list[int],
+                 opt: SweepOptions, path: Path | None,
+                 progress: Callable[[SweepProgress], None] | None) -> None:
+        self.store, self.P, self.energies, self.start_pts = store, P, energies, start_pts
+        self.opt, self.path, self.progress = opt, path, progress
+        self.nbrs = _neighbour_table(store.shape)
+        self.dispatched = self.solves = 0
+        self.touched: set[int] = set()
+        self.complete = False
+        self.last_save = time.monotonic()
+
+    def counts(self) -> dict[str, int]:
+        return {s.label: int(np.sum(self.store.status == int(s))) for s in Status}
+
+    def save(self, complete: bool) -> None:
+        if self.path is not None:
+            save_sweep(self.store.to_dataset(complete), self.path)
+
+    def open_points(self) -> np.ndarray:
+        """Points a neighbour may still seed: pending, or tried from scratch only."""
+        store = self.store
+        return (store.status == Status.PENDING) | (
+            (store.status != Status.CONVERGED) & (store.seed_from == SEED_SCRATCH))
+
+    def next_front(self) -> tuple[str, int, list[int]] | None:
+        """``(kind, wave, points)`` of the next front, by the rules of the module docstring."""
+        store, opt, nbrs = self.store, self.opt, self.nbrs
+        pending = store.status == Status.PENDING
+        if store.front is not None:
+            pts = [i for i in store.front["points"] if pending[i]]
+            if pts:
+                return store.front["kind"], store.front["wave"], pts
+        conv = store.status == Status.CONVERGED
+        # front of a point: one after the earliest front among its converged neighbours
+        nw = np.where(nbrs >= 0, np.where(conv[nbrs] & (nbrs >= 0), store.wave[nbrs],
+                                          np.iinfo(np.int32).max), np.iinfo(np.int32).max)
+        first = nw.min(axis=1)
+        cand = self.open_points() & (first < np.iinfo(np.int32).max)
+        if np.any(cand):
+            k = int(first[cand].min()) + 1
+            return "neighbour", k, [int(i) for i in np.nonzero(cand & (first == k - 1))[0]]
+        nxt = int(store.wave.max()) + 1 if np.any(store.wave >= 0) else 0
+        fresh = [i for i in self.start_pts if pending[i]]
+        if fresh and nxt == 0:
+            return "scratch", 0, fresh
+        if opt.restart_stride and (opt.islands or not np.any(conv)):
+            s = opt.restart_stride
+            idx = np.array(np.unravel_index(np.arange(store.n), store.shape))
+            on = pending & np.all(idx % s == 0, axis=0)
+            lattice = sorted({int(i) for i in np.nonzero(on)[0]} | set(fresh))
+            if lattice:
+                return "scratch", nxt, lattice
+        if fresh:
+            return "scratch", nxt, fresh
+        return None
+
+    def tasks_for(self, kind: str, wave: int, pts: list[int]) -> list[_Task]:
+        store, P, energies = self.store, self.P, self.energies
+        out_tasks = []
+        conv = store.status == Status.CONVERGED
+        for i in pts:
+            if kind == "scratch":
+                seeds: tuple[_Seed, ...] = (_Seed("scratch"),)
+            else:
+                cand = [int(j) for j in self.nbrs[i] if j >= 0 and conv[j]
+                        and store.wave[j] == wave - 1]
+                seeds = tuple(_Seed("neighbour", j, store.words[store.sequence_id[j]],
+                                    store.nodes[j], store.w[j], store.q0[j].copy(), P[j],
+                                    energies[j])
+                              for j in cand[: self.opt.neighbours])
+            out_tasks.append(_Task(i, P[i], energies[i], seeds, self.opt.fallback))
+        return out_tasks
+
+    def mark_unreached(self) -> None:
+        """Nothing converged reaches the pending points: record why; the sweep is done."""
+        store, opt = self.store, self.opt
+        for i in np.nonzero(store.status == Status.PENDING)[0]:
+            store.status[i] = Status.NO_GAIT
+            store.message[i] = (
+                "not reached: no converged neighbour (the gait's regions found do not "
+                "extend here)" + (f", and no gait from scratch on the restart lattice "
+                                  f"(stride {opt.restart_stride})"
+                                  if opt.restart_stride and opt.islands else ""))
+            store.floats["computed_at"][i] = time.time()
+        store.front = None
+        self.complete = True
+
+    def run_front(self, backend, doc: dict, front: tuple[str, int, list[int]],
+                  limit: float) -> None:
+        """Solve (up to ``limit`` dispatched points of) one front and record the outcomes."""
+        store = self.store
+        kind, wave, pts = front
+        pts = pts[: int(min(len(pts), limit - self.dispatched))]
+        store.front = {"kind": kind, "wave": wave, "points": front[2]}
+        tasks = self.tasks_for(kind, wave, pts)
+        chunks = _chunks(tasks, backend.workers * self.opt.chunks_per_worker)
+        # a lone start point is solved here while the workers start up (same code,
+        # same numbers); everything after it goes to the backend
+        runner = _SerialBackend() if kind == "scratch" and len(tasks) == 1 else backend
+        for chunk, res in runner.run(doc, chunks):
+            if isinstance(res, Exception):
+                text = f"{type(res).__name__}: {' '.join(str(res).split())}"
+                res = [PointOutcome(t.index, Status.FAILED, f"task failed: {text}")
+                       for t in chunk]
+            for r in res:
+                store.record(r, wave)
+                self.solves += r.attempts
+                self.touched.add(r.index)
+            self.dispatched += len(res)
+            if self.progress is not None:
+                self.progress(SweepProgress(int(np.sum(store.status != Status.PENDING)),
+                                            store.n, len(self.touched), self.counts(), wave))
+
+    def run(self, backend, doc: dict) -> None:
+        """Fronts until none is left (``complete``) or ``max_points`` are dispatched."""
+        limit = self.opt.max_points or math.inf
+        while True:
+            front = self.next_front()
+            if front is None:
+                self.mark_unreached()
+                return
+            if self.dispatched >= limit:
+                return
+            self.run_front(backend, doc, front, limit)
+            if (self.path is not None
+                    and time.monotonic() - self.last_save >= self.opt.checkpoint_seconds):
+                self.save(False)
+                self.last_save = time.monotonic()
+
+
 def run_sweep(
     problem: SweepProblem,
     grid: Sequence[GridAxis] | GridAxis,
@@ -1492,170 +1699,35 @@ def run_sweep(
             raise OptionError(f"grid entries must be GridAxis (see parse_grid), got {a!r}")
     _validate_grid(problem, axes, ties)
     store = _Store(problem, axes, ties)
-    shape, n = store.shape, store.n
-    # every point's parameters, validated before any work (one line names the bad value)
-    P = np.empty((n, problem.system.np))
-    energies: list[float | None] = [problem.energy] * n
-    for i in range(n):
-        vals = _point_values(axes, ties, shape, i)
-        try:
-            P[i] = problem.values(vals)
-        except ParameterError as exc:
-            where = ", ".join(f"{k} = {v:g}" for k, v in vals.items())
-            raise ParameterError(f"grid point {where}: {exc}") from None
-        if "energy" in vals:
-            energies[i] = float(vals["energy"])
+    P, energies = _grid_parameters(problem, axes, ties, store)
     starts = list(starts)
     for s in starts:
         unknown = set(s) - {a.name for a in axes}
         if unknown:
             raise OptionError(f"start point {dict(s)}: {sorted(unknown)[0]!r} is not a swept "
                               "parameter")
-    start_pts = _start_points(problem, axes, shape, starts)
-
-    path = None if out is None else Path(out)
-    if path is not None:
-        if path.is_dir():
-            raise PersistenceError(f"output {str(path)!r} is a directory; give a file name")
-        if str(path.parent) and not path.parent.is_dir():
-            raise PersistenceError(f"output {str(path)!r}: the directory "
-                                   f"{str(path.parent)!r} does not exist")
-        if path.exists():
-            ds_old = load_sweep(path)
-            _check_same(ds_old, store, path)
-            store.load(ds_old)
+    start_pts = _start_points(problem, axes, store.shape, starts)
+    path = _open_output(out, store)
     skipped = int(np.sum(store.status != Status.PENDING))
-
     doc = {**problem.document(), "verify": opt.verify, "rediscover": opt.rediscover,
            "substeps": opt.substeps}
     backend_name = opt.resolved_backend(client)
+    sweep = _Sweep(store, P, energies, start_pts, opt, path, progress)
     backend = None
-    dispatched = solves = 0
-    touched: set[int] = set()
-    nbrs = _neighbour_table(shape)
-    last_save = time.monotonic()
-
-    def counts() -> dict[str, int]:
-        return {s.label: int(np.sum(store.status == int(s))) for s in Status}
-
-    def save(complete: bool):
-        if path is not None:
-            save_sweep(store.to_dataset(complete), path)
-
-    def open_points() -> np.ndarray:
-        """Points a neighbour may still seed: pending, or tried from scratch only."""
-        return (store.status == Status.PENDING) | (
-            (store.status != Status.CONVERGED) & (store.seed_from == SEED_SCRATCH))
-
-    def next_front() -> tuple[str, int, list[int]] | None:
-        """``(kind, wave, points)`` of the next front, by the rules of the module docstring."""
-        pending = store.status == Status.PENDING
-        if store.front is not None:
-            pts = [i for i in store.front["points"] if pending[i]]
-            if pts:
-                return store.front["kind"], store.front["wave"], pts
-        conv = store.status == Status.CONVERGED
-        # front of a point: one after the earliest front among its converged neighbours
-        nw = np.where(nbrs >= 0, np.where(conv[nbrs] & (nbrs >= 0), store.wave[nbrs],
-                                          np.iinfo(np.int32).max), np.iinfo(np.int32).max)
-        first = nw.min(axis=1)
-        cand = open_points() & (first < np.iinfo(np.int32).max)
-        if np.any(cand):
-            k = int(first[cand].min()) + 1
-            return "neighbour", k, [int(i) for i in np.nonzero(cand & (first == k - 1))[0]]
-        nxt = int(store.wave.max()) + 1 if np.any(store.wave >= 0) else 0
-        fresh = [i for i in start_pts if pending[i]]
-        if fresh and nxt == 0:
-            return "scratch", 0, fresh
-        if opt.restart_stride and (opt.islands or not np.any(conv)):
-            s = opt.restart_stride
-            idx = np.array(np.unravel_index(np.arange(n), shape))
-            on = pending & np.all(idx % s == 0, axis=0)
-            lattice = sorted({int(i) for i in np.nonzero(on)[0]} | set(fresh))
-            if lattice:
-                return "scratch", nxt, lattice
-        if fresh:
-            return "scratch", nxt, fresh
-        return None
-
-    def tasks_for(kind: str, wave: int, pts: list[int]) -> list[_Task]:
-        out_tasks = []
-        conv = store.status == Status.CONVERGED
-        for i in pts:
-            if kind == "scratch":
-                seeds: tuple[_Seed, ...] = (_Seed("scratch"),)
-            else:
-                cand = [int(j) for j in nbrs[i] if j >= 0 and conv[j]
-                        and store.wave[j] == wave - 1]
-                seeds = tuple(_Seed("neighbour", j, store.words[store.sequence_id[j]],
-                                    store.nodes[j], store.w[j], store.q0[j].copy(), P[j],
-                                    energies[j])
-                              for j in cand[: opt.neighbours])
-            out_tasks.append(_Task(i, P[i], energies[i], seeds, opt.fallback))
-        return out_tasks
-
-    limit = opt.max_points or math.inf
-    complete = False
     try:
-        if backend_name == "serial":
-            backend = _SerialBackend()
-        elif backend_name == "processes":
-            backend = _PoolBackend(opt.n_workers(), executor)
-            backend.warm(doc)
-        else:
-            backend = _DaskBackend(opt.scheduler, client, opt.connect_timeout)
-        while True:
-            front = next_front()
-            if front is None:
-                # nothing converged reaches the rest: record why, the sweep is done
-                for i in np.nonzero(store.status == Status.PENDING)[0]:
-                    store.status[i] = Status.NO_GAIT
-                    store.message[i] = (
-                        "not reached: no converged neighbour (the gait's regions found do not "
-                        "extend here)" + (f", and no gait from scratch on the restart lattice "
-                                          f"(stride {opt.restart_stride})"
-                                          if opt.restart_stride and opt.islands else ""))
-                    store.floats["computed_at"][i] = time.time()
-                store.front = None
-                complete = True
-                break
-            if dispatched >= limit:
-                break
-            kind, wave, pts = front
-            pts = pts[: int(min(len(pts), limit - dispatched))]
-            store.front = {"kind": kind, "wave": wave, "points": front[2]}
-            tasks = tasks_for(kind, wave, pts)
-            chunks = _chunks(tasks, backend.workers * opt.chunks_per_worker)
-            # a lone start point is solved here while the workers start up (same code,
-            # same numbers); everything after it goes to the backend
-            runner = _SerialBackend() if kind == "scratch" and len(tasks) == 1 else backend
-            for chunk, res in runner.run(doc, chunks):
-                if isinstance(res, Exception):
-                    text = f"{type(res).__name__}: {' '.join(str(res).split())}"
-                    res = [PointOutcome(t.index, Status.FAILED, f"task failed: {text}")
-                           for t in chunk]
-                for r in res:
-                    store.record(r, wave)
-                    solves += r.attempts
-                    touched.add(r.index)
-                dispatched += len(res)
-                if progress is not None:
-                    progress(SweepProgress(int(np.sum(store.status != Status.PENDING)), n,
-                                           len(touched), counts(), wave))
-            if path is not None and time.monotonic() - last_save >= opt.checkpoint_seconds:
-                save(False)
-                last_save = time.monotonic()
+        backend = _make_backend(backend_name, opt, doc, client, executor)
+        sweep.run(backend, doc)
     finally:
         # an interrupt or error keeps everything finished so far
         with contextlib.suppress(Exception):
-            if not complete:
-                save(False)
+            if not sweep.complete:
+                sweep.save(False)
         if backend is not None:
             backend.close()
-    if complete:
-        save(True)
-    ds = store.to_dataset(complete)
-    return SweepResult(ds, path, complete, len(touched), skipped, solves,
+    if sweep.complete:
+        sweep.save(True)
+    return SweepResult(store.to_dataset(sweep.complete), path, sweep.complete,
+                       len(sweep.touched), skipped, sweep.solves,
                        time.perf_counter() - t_start, backend_name,
                        1 if backend is None else int(backend.workers))
 
