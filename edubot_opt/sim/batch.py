@@ -190,6 +190,24 @@ def rk_step_expr(rhs: ca.Function, x: ca.SX, p: ca.SX, h: ca.SX, method: str = "
     return x + h * sum(B[i] * k[i] for i in range(len(B)) if B[i] != 0.0)
 
 
+@dataclass(frozen=True)
+class _ModeParts:
+    """What the step builders of one mode share (see :meth:`BatchReturnMap._mode_branch`)."""
+
+    mode: str
+    rhs: ca.Function
+    transitions: tuple
+    directions: list[float]
+    gidx: list[int]  #: global transition index per guard (-2: terminal)
+    guards: ca.Function  #: ``(x, p) -> g`` (transitions, then terminals)
+    rates: ca.Function  #: ``(x, p) -> dg/dt``
+    tag: str  #: the mode name as an identifier, for function names
+
+    @property
+    def ng(self) -> int:
+        return len(self.directions)
+
+
 class BatchReturnMap:
     """Return map of ``system`` on its section, evaluated for many states in one call.
 
@@ -350,25 +368,52 @@ class BatchReturnMap:
         gidx = [self._gidx[(mode, t.name)] for t in trs] + [-2] * len(sysm.terminals)
         return trs, g, d, gidx
 
-    def _mode_branch(self, mode: str) -> ca.Function:
-        """``(z, p) -> z_next`` for a running state in ``mode`` (one step or one event)."""
-        sysm, nx, npar, nz = self.system, self.system.nx, self.system.np, self.nz
-        h, tol, K = self.h, self.guard_tol, self.samples
-        rhs = sysm.function("rhs", mode)
+    def _mode_parts(self, mode: str) -> _ModeParts:
+        """Vector field, guards (values and rates) and name tag of ``mode``."""
+        sysm = self.system
         trs, g_list, dirs, gidx = self._guards(mode)
-        ng = len(g_list)
-        gvec = ca.vertcat(*g_list) if ng else ca.SX(0, 1)
-        gfun = ca.Function("g", [sysm.x, sysm.p], [gvec])
-        rfun = ca.Function("r", [sysm.x, sysm.p], [ca.jtimes(gvec, sysm.x, sysm.modes[mode].rhs)])
-        tag = "".join(ch if ch.isalnum() else "_" for ch in mode)
+        gvec = ca.vertcat(*g_list) if g_list else ca.SX(0, 1)
+        return _ModeParts(
+            mode=mode,
+            rhs=sysm.function("rhs", mode),
+            transitions=trs,
+            directions=dirs,
+            gidx=gidx,
+            guards=ca.Function("g", [sysm.x, sysm.p], [gvec]),
+            rates=ca.Function("r", [sysm.x, sysm.p],
+                              [ca.jtimes(gvec, sysm.x, sysm.modes[mode].rhs)]),
+            tag="".join(ch if ch.isalnum() else "_" for ch in mode),
+        )
 
-        # --- SX: the plain step, the accepted state, and per guard whether (and roughly
-        # where) it crossed: the guard along the step is the cubic Hermite interpolant of
-        # its values and rates at both ends, sampled at K + 1 points
+    def _mode_branch(self, mode: str) -> ca.Function:
+        """``(z, p) -> z_next`` for a running state in ``mode`` (one step or one event).
+
+        Built from four pieces: the plain step with its crossing brackets
+        (:meth:`_plain_step`), a Newton locator per guard (:meth:`_locators`),
+        the choice of the earliest event (:meth:`_chooser`) and the switch
+        between accepting the step and firing the event (:meth:`_event_switch`).
+        """
+        mp = self._mode_parts(mode)
+        plain = self._plain_step(mp)
+        if not mp.ng:
+            return plain
+        return self._event_switch(mp, plain, self._locators(mp), self._chooser(mp))
+
+    def _plain_step(self, mp: _ModeParts) -> ca.Function:
+        """SX: the plain step, the accepted state, and per guard whether (and roughly where)
+        it crossed.
+
+        The guard along the step is the cubic Hermite interpolant of its values
+        and rates at both ends, sampled at ``samples + 1`` points. Outputs
+        ``z_acc, crossed, tau0, lo, hi, must, any`` (only ``z_acc`` without guards).
+        """
+        nx, npar, nz = self.system.nx, self.system.np, self.nz
+        h, tol = self.h, self.guard_tol
+        gfun, rfun = mp.guards, mp.rates
         z = ca.SX.sym("z", nz)
         p = ca.SX.sym("p", npar)
         x, m, t, _, last, nev = self._unpack(z)
-        x1 = rk_step_expr(rhs, x, p, h, self.method)
+        x1 = rk_step_expr(mp.rhs, x, p, h, self.method)
         g0, g1, r0, r1 = gfun(x, p), gfun(x1, p), rfun(x, p), rfun(x1, p)
         scale = tol * ca.fmax(1.0, ca.mmax(ca.fabs(x)))
         t1 = t + h
@@ -379,81 +424,95 @@ class BatchReturnMap:
                                            float(BatchStatus.RUNNING)),
                         float(BatchStatus.FAILED))
         z_acc = ca.vertcat(x1, m, t1, st, -1.0, nev)
-        crossed, tau0, lo, hi, must = [], [], [], [], []
-        for j in range(ng):
-            d = dirs[j]
-            a0, a1, b0, b1 = d * g0[j], d * g1[j], d * r0[j] * h, d * r1[j] * h
-            near = ca.fabs(g0[j]) <= scale
-            fresh = last != gidx[j] if gidx[j] >= 0 else ca.SX(1)
-            # on zero and moving across: fires at once (simultaneous event)
-            hot = ca.logic_and(ca.logic_and(near, b0 > 0), fresh)
-            # on the negative side (or on zero moving back to it) at the start
-            start_neg = ca.if_else(near, b0 <= 0, a0 < 0)
-            found, b_lo, b_hi, b_t = ca.SX(0), ca.SX(0), ca.SX(h), ca.SX(h / 2)
-            prev = a0
-            for k in range(1, K + 1):
-                s0, s1 = (k - 1) / K, k / K
-                s = s1
-                pk = ((2 * s**3 - 3 * s**2 + 1) * a0 + (s**3 - 2 * s**2 + s) * b0
-                      + (-2 * s**3 + 3 * s**2) * a1 + (s**3 - s**2) * b1)
-                if k == K:
-                    pk = a1  # exact
-                newly = ca.logic_and(ca.logic_not(found), pk >= 0)
-                if k == 1:  # a guard that starts on zero may not count its start
-                    newly = ca.logic_and(newly, ca.logic_not(near))
-                frac = ca.if_else(pk - prev > 0, -prev / (pk - prev), 0.5)
-                frac = ca.fmin(ca.fmax(frac, 0.0), 1.0)
-                b_lo = ca.if_else(newly, s0 * h, b_lo)
-                b_hi = ca.if_else(newly, s1 * h, b_hi)
-                b_t = ca.if_else(newly, (s0 + frac * (s1 - s0)) * h, b_t)
-                found = ca.logic_or(found, newly)
-                prev = pk
-            # a sign change between the step ends is certain; the interior ones are checked
-            sure = ca.logic_and(ca.logic_not(near), ca.logic_and(a0 < 0, a1 >= 0))
-            crossed.append(ca.logic_or(hot, ca.logic_and(start_neg, found)))
-            tau0.append(ca.if_else(hot, 0.0, b_t))
-            lo.append(ca.if_else(hot, 0.0, ca.if_else(
-                sure, 0.0, ca.fmax(b_lo - h / K, ca.if_else(near, h / (2 * K), 0.0)))))
-            hi.append(ca.if_else(hot, 0.0, ca.if_else(sure, h, ca.fmin(b_hi + h / K, h))))
-            must.append(ca.logic_or(hot, sure))
-        if not ng:
-            plain = ca.Function(f"plain_{tag}", [z, p], [z_acc])
-            return plain
+        if not mp.ng:
+            return ca.Function(f"plain_{mp.tag}", [z, p], [z_acc])
+        brackets = [self._crossing_bracket(mp, j, g0[j], g1[j], r0[j], r1[j], scale, last)
+                    for j in range(mp.ng)]
+        crossed, tau0, lo, hi, must = (list(c) for c in zip(*brackets, strict=True))
         cat = ca.vertcat
         anyc = ca.mmax(cat(*crossed))
-        plain = ca.Function(f"plain_{tag}", [z, p],
-                            [z_acc, cat(*crossed), cat(*tau0), cat(*lo), cat(*hi), cat(*must),
-                             anyc])
+        return ca.Function(f"plain_{mp.tag}", [z, p],
+                           [z_acc, cat(*crossed), cat(*tau0), cat(*lo), cat(*hi), cat(*must),
+                            anyc])
 
-        # --- SX: the guards and their tau-derivatives after one RK step of length tau
+    def _crossing_bracket(self, mp: _ModeParts, j: int, g0, g1, r0, r1, scale, last):
+        """``(crossed, tau0, lo, hi, must)`` of guard ``j`` over one step (SX)."""
+        h, K = self.h, self.samples
+        d = mp.directions[j]
+        a0, a1, b0, b1 = d * g0, d * g1, d * r0 * h, d * r1 * h
+        near = ca.fabs(g0) <= scale
+        fresh = last != mp.gidx[j] if mp.gidx[j] >= 0 else ca.SX(1)
+        # on zero and moving across: fires at once (simultaneous event)
+        hot = ca.logic_and(ca.logic_and(near, b0 > 0), fresh)
+        # on the negative side (or on zero moving back to it) at the start
+        start_neg = ca.if_else(near, b0 <= 0, a0 < 0)
+        found, b_lo, b_hi, b_t = ca.SX(0), ca.SX(0), ca.SX(h), ca.SX(h / 2)
+        prev = a0
+        for k in range(1, K + 1):
+            s0, s1 = (k - 1) / K, k / K
+            s = s1
+            pk = ((2 * s**3 - 3 * s**2 + 1) * a0 + (s**3 - 2 * s**2 + s) * b0
+                  + (-2 * s**3 + 3 * s**2) * a1 + (s**3 - s**2) * b1)
+            if k == K:
+                pk = a1  # exact
+            newly = ca.logic_and(ca.logic_not(found), pk >= 0)
+            if k == 1:  # a guard that starts on zero may not count its start
+                newly = ca.logic_and(newly, ca.logic_not(near))
+            frac = ca.if_else(pk - prev > 0, -prev / (pk - prev), 0.5)
+            frac = ca.fmin(ca.fmax(frac, 0.0), 1.0)
+            b_lo = ca.if_else(newly, s0 * h, b_lo)
+            b_hi = ca.if_else(newly, s1 * h, b_hi)
+            b_t = ca.if_else(newly, (s0 + frac * (s1 - s0)) * h, b_t)
+            found = ca.logic_or(found, newly)
+            prev = pk
+        # a sign change between the step ends is certain; the interior ones are checked
+        sure = ca.logic_and(ca.logic_not(near), ca.logic_and(a0 < 0, a1 >= 0))
+        crossed = ca.logic_or(hot, ca.logic_and(start_neg, found))
+        tau0 = ca.if_else(hot, 0.0, b_t)
+        lo = ca.if_else(hot, 0.0, ca.if_else(
+            sure, 0.0, ca.fmax(b_lo - h / K, ca.if_else(near, h / (2 * K), 0.0))))
+        hi = ca.if_else(hot, 0.0, ca.if_else(sure, h, ca.fmin(b_hi + h / K, h)))
+        return crossed, tau0, lo, hi, ca.logic_or(hot, sure)
+
+    def _locators(self, mp: _ModeParts) -> list[ca.Function]:
+        """Per guard, MX: Newton on the step length, kept in its bracket ``[lo, hi]``.
+
+        A crossing that is not certain must be confirmed (the guard reached
+        zero); a guard that did not cross is skipped (``_NO_CROSSING``).
+        """
+        nx, npar, tol = self.system.nx, self.system.np, self.guard_tol
+        tag = mp.tag
+        # SX: the guards and their tau-derivatives after one RK step of length tau
         xa = ca.SX.sym("x", nx)
         pa = ca.SX.sym("p", npar)
         tau = ca.SX.sym("tau")
-        xt = rk_step_expr(rhs, xa, pa, tau, self.method)
-        gt = gfun(xt, pa)
+        xt = rk_step_expr(mp.rhs, xa, pa, tau, self.method)
+        gt = mp.guards(xt, pa)
         newton = ca.Function(f"newton_{tag}", [xa, pa, tau], [gt, ca.jacobian(gt, tau), xt])
 
-        # --- MX: Newton on the step length for guard j, kept in its bracket [lo, hi];
-        # a crossing that is not certain must be confirmed (the guard reached zero)
         xm = ca.MX.sym("x", nx)
         pm = ca.MX.sym("p", npar)
         tm, lom, him, mustm = (ca.MX.sym(n) for n in ("tau0", "lo", "hi", "must"))
         confirm = 1e3 * tol * ca.fmax(1.0, ca.mmax(ca.fabs(xm)))
         locators = []
-        for j in range(ng):
+        for j in range(mp.ng):
             tj = tm
             for _ in range(self.newton_iterations):
                 gv, dgv, _ = newton(xm, pm, tj)
                 step = ca.if_else(ca.fabs(dgv[j]) > 0, gv[j] / dgv[j], 0.0)
                 tj = ca.fmin(ca.fmax(tj - step, lom), him)
             gv, _, xtj = newton(xm, pm, tj)
-            ok = ca.logic_or(mustm, dirs[j] * gv[j] >= -confirm)
+            ok = ca.logic_or(mustm, mp.directions[j] * gv[j] >= -confirm)
             locate = ca.Function(f"locate_{tag}_{j}", [xm, pm, tm, lom, him, mustm],
                                  [ca.if_else(ok, tj, _NO_CROSSING), xtj])
             skip = ca.Function(f"skip_{j}", [xm, pm, tm, lom, him, mustm], [_NO_CROSSING, xm])
             locators.append(ca.Function.conditional(f"maybe_{tag}_{j}", [skip], locate))
+        return locators
 
-        # --- SX: fire the earliest crossing (ties: definition order), or accept the step
+    def _chooser(self, mp: _ModeParts) -> ca.Function:
+        """SX: fire the earliest crossing (ties: definition order), or accept the step."""
+        sysm, nx, npar, nz, ng = self.system, self.system.nx, self.system.np, self.nz, mp.ng
+        mode, trs, gidx = mp.mode, mp.transitions, mp.gidx
         zc = ca.SX.sym("z", nz)
         pc = ca.SX.sym("p", npar)
         zac = ca.SX.sym("z_acc", nz)
@@ -480,9 +539,12 @@ class BatchReturnMap:
                                   nev + 1)
             better = taus[j] < best
             new, best = ca.if_else(better, cand, new), ca.if_else(better, taus[j], best)
-        choose = ca.Function(f"choose_{tag}", [zc, pc, zac, taus, xts], [new])
+        return ca.Function(f"choose_{mp.tag}", [zc, pc, zac, taus, xts], [new])
 
-        # --- MX: event branch, and the branch of the mode
+    def _event_switch(self, mp: _ModeParts, plain: ca.Function, locators: list[ca.Function],
+                      choose: ca.Function) -> ca.Function:
+        """MX: the event branch, and the branch of the mode (accept the step or fire)."""
+        nx, npar, nz, ng, tag = self.system.nx, self.system.np, self.nz, mp.ng, mp.tag
         zacc = ca.MX.sym("z_acc", nz)
         ze = ca.MX.sym("z", nz)
         pe = ca.MX.sym("p", npar)
