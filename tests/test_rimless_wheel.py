@@ -108,6 +108,21 @@ def test_terminals():
     res = simulate(sysm, [0.6, 0.2], MODE, p, options=OPTS)
     assert res.status is SimStatus.TERMINAL and res.terminal == "fall_forward"
     assert res.final_state[0] == pytest.approx(math.pi / 2, abs=1e-10)
+    assert res.success  # a terminal condition is a physical outcome, computed faithfully
+
+
+def test_simulation_success():
+    sysm, p = rimless_wheel_model(), RIMLESS_WHEEL.resolve()
+    x0 = [p["gamma"] - p["alpha"], 1.2 * fixed_point_pre(p)]
+    done = simulate(sysm, x0, MODE, p, section_crossings=2, options=OPTS)
+    assert done.status is SimStatus.COMPLETED and done.success and done.ok
+    # the time limit is the goal when no crossing count is asked for, a failure otherwise
+    short = SimOptions(rtol=OPTS.rtol, atol=OPTS.atol, t_max=1e-3)
+    free = simulate(sysm, x0, MODE, p, options=short)
+    assert free.status is SimStatus.TIME_LIMIT and free.success and not free.ok
+    cut = simulate(sysm, x0, MODE, p, section_crossings=2, options=short)
+    assert cut.status is SimStatus.TIME_LIMIT and not cut.success
+    assert "time limit" in cut.message
 
 
 def test_preset_and_ranges():

@@ -32,6 +32,7 @@ from edubot_opt.study.sweep import (
     SweepMismatchError,
     SweepOptions,
     SweepProblem,
+    SweepStatus,
     Tie,
     load_sweep,
     parse_grid,
@@ -146,12 +147,15 @@ def test_resume_after_max_points_recomputes_nothing(rw_full, tmp_path):
     first = run_sweep(rw_problem(), rw_grid(), options=SweepOptions(backend="serial",
                                                                     max_points=7), out=path)
     assert not first.complete and first.computed == 7
+    assert not first.success and first.status is SweepStatus.PARTIAL
+    assert first.message.startswith("partial: ")
     saved = load_sweep(path)
     assert saved.attrs["complete"] == 0
     done = saved.status.values != Status.PENDING
     assert np.sum(done) == 7
     second = run_sweep(rw_problem(), rw_grid(), options=SweepOptions(backend="serial"), out=path)
     assert second.complete and second.skipped == 7
+    assert second.success and second.status is SweepStatus.COMPLETE
     ds = load_sweep(path)
     # no stored result was solved again: same values, same time stamps. Only a point
     # that failed from scratch (the start) stays open to a converged neighbour's seed,

@@ -117,9 +117,9 @@ class BatchResult:
     x
         ``(n, nx)`` full pre-event states of the next crossing (after the symmetry).
     ok
-        ``(n,)`` bool: returned to the section.
+        ``(n,)`` bool: returned to the section (also as :attr:`success`).
     status
-        ``(n,)`` :class:`BatchStatus` codes.
+        ``(n,)`` :class:`BatchStatus` codes (integers: one array for the whole batch).
     time
         ``(n,)`` return times (``nan`` where there was no return).
     t_end
@@ -142,6 +142,18 @@ class BatchResult:
     mode: tuple[str | None, ...]
     terminal: tuple[str | None, ...]
     n_events: np.ndarray
+
+    @property
+    def success(self) -> np.ndarray:
+        """``(n,)`` bool: returned to the section (the field ``ok``)."""
+        return self.ok
+
+    @property
+    def message(self) -> str:
+        """How the batch ended, in words: points per :class:`BatchStatus`."""
+        counts = [f"{int(np.sum(self.status == s))} {s.name.lower()}" for s in BatchStatus
+                  if np.any(self.status == s)]
+        return f"{len(self.status)} states: " + (", ".join(counts) or "none")
 
     @property
     def rolled_over(self) -> np.ndarray:
