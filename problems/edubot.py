@@ -441,7 +441,9 @@ def _settled_word(system: HybridSystem, v: dict, q, settle: int):
 
 def _closeness(sol) -> tuple:
     """Sort key of failed attempts: converged first, then by residual."""
-    return (sol.ipopt_status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+    from edubot_opt.orbit.solve import ipopt_converged
+
+    return (not ipopt_converged(sol.ipopt_status),
             float(sol.residual) if math.isfinite(sol.residual) else math.inf)
 
 
