@@ -120,8 +120,9 @@ def run_field(label, variant, v, n, repeats, hd_slice=None, energy=None, grid_re
 
     # end to end through vector_field (mesh, hd from the energy, map), compiled map
     bm_c = rows[1][1]
-    kw = {"hd_slice": hd_slice} if energy is None else {"energy": energy}
-    t_vf, _ = best_time(lambda: vector_field(system, v, th_range=TH_RANGE, thd_range=THD_RANGE,
+    kw = {"slice_value": hd_slice} if energy is None else \
+        {"energy": energy, "from_energy": hd_at_energy}
+    t_vf, _ = best_time(lambda: vector_field(system, v, y_range=TH_RANGE, x_range=THD_RANGE,
                                              n=n, batch=bm_c, **kw), repeats)
 
     print(f"  baseline (plain scipy loop, DOP853 rtol {RTOL:g} atol {ATOL:g}): "

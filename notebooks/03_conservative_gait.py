@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -47,7 +47,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_gait, edubot_model
+from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_gait, edubot_model, hd_at_energy
 from matplotlib.figure import Figure
 
 from edubot_opt.sim.batch import BatchReturnMap
@@ -230,11 +230,11 @@ for sp in fam.special_points:
 n = 12 if QUICK else 30
 bm = BatchReturnMap(cons, params, mirrored=True)
 t0 = time.perf_counter()
-vf = vector_field(cons, params, energy=E0, n=n, th_range=(-0.25, 0.25), thd_range=(-3.0, 3.0),
-                  batch=bm)
+vf = vector_field(cons, params, energy=E0, n=n, y_range=(-0.25, 0.25), x_range=(-3.0, 3.0),
+                  batch=bm, from_energy=hd_at_energy)
 print(f"{n} x {n} mesh: {int(vf.ok.sum())} returns, {int(vf.rolled_over.sum())} roll-overs, "
       f"{int(vf.no_return.sum())} without a return, "
-      f"{int((~np.isfinite(vf.HD)).sum())} below the energy level; "
+      f"{int((~np.isfinite(vf.Z)).sum())} below the energy level; "
       f"{time.perf_counter() - t0:.1f} s")
 marks = [FixedPointMark(s.q0, s.floquet().spectral_radius, f"{name} gait")
          for name, s in gaits.items()]
@@ -255,12 +255,12 @@ show(fig, "fig4_vector_field_conservative")
 c_th, c_thd, half_th, half_thd = 0.1, -1.5, 0.1, 1.0
 path = []
 for _ in range(10):
-    z = vector_field(cons, params, energy=E0, n=7, batch=bm,
-                     th_range=(c_th - half_th, c_th + half_th),
-                     thd_range=(c_thd - half_thd, c_thd + half_thd))
+    z = vector_field(cons, params, energy=E0, n=7, batch=bm, from_energy=hd_at_energy,
+                     y_range=(c_th - half_th, c_th + half_th),
+                     x_range=(c_thd - half_thd, c_thd + half_thd))
     length = np.where(z.ok, z.length, np.inf)
     i, j = np.unravel_index(np.argmin(length), length.shape)
-    c_th, c_thd = z.TH[i, j], z.THD[i, j]
+    c_th, c_thd = z.Y[i, j], z.X[i, j]
     path.append((c_th, c_thd, length[i, j]))
     half_th, half_thd = half_th / 2, half_thd / 2
 rel = np.abs(np.array([c_th, c_thd]) / sol.q0[1:] - 1)
@@ -272,8 +272,8 @@ fig = Figure(figsize=(9.0, 3.4), layout="constrained")
 a, b = fig.subplots(1, 2)
 a.plot([p[1] for p in path], [p[0] for p in path], "o-", ms=3, label="shortest arrow per zoom")
 a.plot(sol.q0[2], sol.q0[1], "r*", ms=12, label="BVP fixed point")
-a.set_xlabel("thd at touchdown (rad/s)")
-a.set_ylabel("th at touchdown (rad)")
+a.set_xlabel("touchdown thd [rad/s]")
+a.set_ylabel("touchdown th [rad]")
 a.legend(fontsize=7)
 a.grid(True, alpha=0.3)
 b.semilogy(range(1, 11), [p[2] for p in path], "o-", ms=3, label="shortest arrow")

@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -178,8 +178,8 @@ fig = Figure(figsize=(13.0, 5.4), layout="constrained")
 axs = fig.subplots(1, 2)
 for ax, hd in zip(axs, (-0.59, float(dom.q0[0])), strict=True):
     t0 = time.perf_counter()
-    vf = vector_field(damped, params, hd_slice=hd, n=n, th_range=(-0.3, 0.3),
-                      thd_range=(-3.0, 3.0))
+    vf = vector_field(damped, params, slice_value=hd, n=n, y_range=(-0.3, 0.3),
+                      x_range=(-3.0, 3.0))
     print(f"slice hd = {hd:.4f}: {n} x {n} mesh, {int(vf.ok.sum())} returns, "
           f"{int(vf.rolled_over.sum())} roll-overs, {int(vf.no_return.sum())} without a return "
           f"({time.perf_counter() - t0:.1f} s)")

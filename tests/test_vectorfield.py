@@ -19,6 +19,12 @@ import math
 
 import numpy as np
 import pytest
+from edubot_opt_problems.bouncing_ball import (
+    BOUNCING_BALL,
+    bouncing_ball_model,
+    period_one_multipliers,
+    period_one_orbit,
+)
 from edubot_opt_problems.edubot import EDUBOT, default_energy, edubot_model, hd_at_energy
 from edubot_opt_problems.rimless_wheel import (
     RIMLESS_WHEEL,
@@ -96,9 +102,9 @@ def test_arrow_at_the_damped_bvp_fixed_point_is_below_solver_tolerance(damped):
     assert np.max(np.abs(q_next[0] - gait.q0)) <= ARROW_TOL  # measured 9.2e-12
     # and on a field: a 3 x 3 mesh centred on the gait, on its hd slice
     d_th, d_thd = 1e-3, 1e-2
-    vf = vector_field(sysm, P, hd_slice=gait.q0[0], n=3, batch=bm,
-                      th_range=(gait.q0[1] - d_th, gait.q0[1] + d_th),
-                      thd_range=(gait.q0[2] - d_thd, gait.q0[2] + d_thd))
+    vf = vector_field(sysm, P, slice_value=gait.q0[0], n=3, batch=bm,
+                      y_range=(gait.q0[1] - d_th, gait.q0[1] + d_th),
+                      x_range=(gait.q0[2] - d_thd, gait.q0[2] + d_thd))
     assert vf.ok.all()
     assert vf.length[1, 1] <= ARROW_TOL
     # the neighbours move (the map is not the identity): their arrows are much longer
@@ -107,15 +113,15 @@ def test_arrow_at_the_damped_bvp_fixed_point_is_below_solver_tolerance(damped):
 
 def test_arrow_at_the_conservative_bvp_fixed_point_is_below_solver_tolerance(conservative):
     sysm, gait, e0, bm = conservative
-    vf = vector_field(sysm, P, energy=e0, n=3, batch=bm,
-                      th_range=(gait.q0[1] - 1e-3, gait.q0[1] + 1e-3),
-                      thd_range=(gait.q0[2] - 1e-2, gait.q0[2] + 1e-2))
+    vf = vector_field(sysm, P, energy=e0, n=3, batch=bm, from_energy=hd_at_energy,
+                      y_range=(gait.q0[1] - 1e-3, gait.q0[1] + 1e-3),
+                      x_range=(gait.q0[2] - 1e-2, gait.q0[2] + 1e-2))
     # the start hd of the centre comes from the energy and matches the gait's
-    assert vf.HD[1, 1] == pytest.approx(gait.q0[0], abs=1e-12)
+    assert vf.Z[1, 1] == pytest.approx(gait.q0[0], abs=1e-12)
     assert vf.length[1, 1] <= ARROW_TOL  # measured 6.7e-13
     # the energy level: every start state has energy E0 (hd < 0)
-    assert np.all(vf.HD < 0)
-    th, thd, hd = vf.TH[0, 2], vf.THD[0, 2], vf.HD[0, 2]
+    assert np.all(vf.Z < 0)
+    th, thd, hd = vf.Y[0, 2], vf.X[0, 2], vf.Z[0, 2]
     assert hd == hd_at_energy(sysm, P, th, thd, e0)
 
 
@@ -145,19 +151,19 @@ def test_roll_over_and_no_return_are_flagged_not_ok(damped):
     for k in (0, 1):
         assert r.t_end[k] == pytest.approx(ref[k].simulation.events[-1].time, abs=1e-10)
     # a field over a range with roll-overs: those grid points are not ok
-    vf = vector_field(sysm, P, hd_slice=-0.3, th_range=(0.05, 0.1), thd_range=(20.0, 40.0),
+    vf = vector_field(sysm, P, slice_value=-0.3, y_range=(0.05, 0.1), x_range=(20.0, 40.0),
                       n=(2, 3), t_max=0.5)
     assert vf.shape == (2, 3)
     assert (~vf.ok).any() and vf.ok.any()
     assert np.all(vf.rolled_over | vf.no_return | vf.ok)
-    assert np.isnan(vf.TH_next[~vf.ok]).all()
+    assert np.isnan(vf.Y_next[~vf.ok]).all()
 
 
 def test_plot_writes_a_png_with_the_scale_and_the_stability(damped, conservative, tmp_path,
                                                              monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     sysm, gait, bm = damped
-    vf = vector_field(sysm, P, hd_slice=-0.59, n=6, batch=bm)
+    vf = vector_field(sysm, P, slice_value=-0.59, n=6, batch=bm)
     fig = plot_vector_field(vf, fixed_points=[gait])
     out = tmp_path / "damped.png"
     fig.savefig(out)
@@ -175,7 +181,7 @@ def test_plot_writes_a_png_with_the_scale_and_the_stability(damped, conservative
     assert marker.get_markerfacecolor() != "none"
 
     sysm_c, gait_c, e0, bm_c = conservative
-    vfc = vector_field(sysm_c, P, energy=e0, n=5, batch=bm_c)
+    vfc = vector_field(sysm_c, P, energy=e0, n=5, batch=bm_c, from_energy=hd_at_energy)
     fig = plot_vector_field(vfc, fixed_points=[gait_c, FixedPointMark(gait_c.q0, 1.5, "mark")])
     fig.savefig(tmp_path / "conservative.png")
     assert (tmp_path / "conservative.png").stat().st_size > 10_000
@@ -213,11 +219,49 @@ def test_options_are_validated(damped):
     with pytest.raises(OptionError, match="exactly one"):
         vector_field(sysm, P, batch=bm)
     with pytest.raises(OptionError, match="exactly one"):
-        vector_field(sysm, P, hd_slice=-0.3, energy=4.0, batch=bm)
+        vector_field(sysm, P, slice_value=-0.3, energy=4.0, batch=bm)
     with pytest.raises(ModelError, match=r"\(n, 3\)"):
         bm.evaluate(np.zeros((2, 2)))
     with pytest.raises(ModelError, match="chart"):
-        vector_field(spiral_model(), {}, hd_slice=0.1)
+        vector_field(spiral_model(), {}, slice_value=0.1)
+
+
+def test_vector_field_of_another_model_labels_its_own_chart(monkeypatch):
+    """The bouncing ball (chart (phi, v), no EduBot anywhere): the field and its labels."""
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    p = BOUNCING_BALL.resolve()
+    q = period_one_orbit(p)  # closed form
+    vf = vector_field(bouncing_ball_model(), p, n=3, y_range=(q[0] - 1e-3, q[0] + 1e-3),
+                      x_range=(q[1] - 1e-3, q[1] + 1e-3))
+    assert vf.kind == "plane" and vf.Z is None and vf.chart_names == ("phi", "v")
+    assert vf.chart_units == ("rad", "m/s")
+    assert vf.ok[1, 1] and vf.length[1, 1] <= ARROW_TOL  # measured 1.8e-15
+    rho = float(np.max(np.abs(period_one_multipliers(p))))
+    fig = plot_vector_field(vf, fixed_points=[(q, rho, "closed form")])
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "v [m/s]" and ax.get_ylabel() == "phi [rad]"
+    assert "hd" not in ax.get_title() and "touchdown" not in ax.get_xlabel()
+    assert ax.get_title().count("arrows scaled by 1/10") == 1
+    with pytest.raises(OptionError, match="neither"):
+        vector_field(bouncing_ball_model(), p, slice_value=0.1, n=2)
+
+
+def test_energy_level_needs_the_callers_function(conservative):
+    sysm, _, e0, bm = conservative
+    with pytest.raises(OptionError, match="from_energy"):
+        vector_field(sysm, P, energy=e0, n=2, batch=bm)
+
+
+def test_slice_plot_marks_fixed_points_off_the_slice_as_projections(damped, monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    sysm, gait, bm = damped
+    vf = vector_field(sysm, P, slice_value=-0.59, n=3, batch=bm)
+    ax = plot_vector_field(vf, fixed_points=[gait]).axes[0]
+    (label,) = [t.get_text() for t in ax.get_legend().get_texts() if "BVP" in t.get_text()]
+    assert f"projection, hd* = {gait.q0[0]:.4g} m/s" in label
+    assert ax.get_xlabel() == "thd [rad/s]" and ax.get_ylabel() == "th [rad]"
+    # the scale is stated once, in the title only
+    assert sum("arrows scaled" in t.get_text() for t in ax.texts) == 0
 
 
 @pytest.mark.slow

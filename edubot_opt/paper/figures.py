@@ -414,7 +414,7 @@ def _vector_field_figures(results: PaperResults, quick: bool) -> tuple[dict[str,
     if not (callable(vf) and callable(pvf)):
         return {}, ["vector-field figures skipped: edubot_opt.study.vectorfield has no "
                     "vector_field / plot_vector_field"]
-    from edubot_opt_problems.edubot import default_energy, edubot_model
+    from edubot_opt_problems.edubot import default_energy, edubot_model, hd_at_energy
 
     n = 12 if quick else 30
     cons = [results.conservative] if results.conservative.found else []
@@ -425,12 +425,19 @@ def _vector_field_figures(results: PaperResults, quick: bool) -> tuple[dict[str,
     for variant, stem, recs in jobs:
         system = edubot_model(variant)
         params = {k: results.params[k] for k in system.parameter_names if k in results.params}
-        where = {"energy": default_energy(params)} if variant == "conservative" \
-            else {"hd_slice": SLICE_HD}
+        if variant == "conservative":
+            e0 = default_energy(params)
+            where = {"energy": e0, "from_energy": hd_at_energy}
+            title = (f"Conservative model: mirrored touchdown return map on the energy level "
+                     f"E0 = {e0:.4g} J")
+        else:
+            where = {"slice_value": SLICE_HD}
+            title = (f"Damped model: mirrored touchdown return map on the slice "
+                     f"hd = {SLICE_HD:g} m/s")
         marks = [(r.q0, r.spectral_radius, f"{r.name} gait") for r in recs]
         try:
             field_ = vf(system, params, n=n, **where)
-            figs[stem] = pvf(field_, fixed_points=marks)
+            figs[stem] = pvf(field_, fixed_points=marks, title=title)
         except Exception as exc:  # an optional hook: report, never hide
             notes.append(f"vector field ({variant}) failed: {type(exc).__name__}: {exc}")
     return figs, notes

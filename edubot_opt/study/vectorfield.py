@@ -1,27 +1,34 @@
-"""Vector fields of the touchdown return map (the paper's section 3.3.2, Figs. 4 and 5).
+"""Vector fields of a section return map (the paper's section 3.3.2, Figs. 4 and 5).
 
-A mesh of touchdown states in ``(thd, th)`` is mapped by the mirrored
-half-stride return map ``z -> S P(z)`` (one :class:`~edubot_opt.sim.batch.BatchReturnMap`
-call for the whole mesh); each grid point gets an arrow toward its image,
-coloured by the image's ``hd``. The third section coordinate ``hd`` is fixed by
+A mesh of section states over the last two chart coordinates (``x``: the
+last, ``y``: the one before it) is mapped by the return map of the system's
+section, mirrored when the section has a symmetry (``z -> S P(z)``; one
+:class:`~edubot_opt.sim.batch.BatchReturnMap` call for the whole mesh). Each
+grid point gets an arrow toward its image. A three-coordinate chart has its
+first coordinate ``z`` fixed by
 
-* ``energy``: the conservative model at a fixed energy (``hd < 0`` from the
-  energy, as the paper: "hd_k is determined up to a sign by thd_k"), with
-  :func:`edubot_opt_problems.edubot.hd_at_energy`; or
-* ``hd_slice``: an ``hd`` slice of the damped model (Fig. 5 uses ``hd = -0.59``;
-  the slice through the dominant fixed point is ``hd = hd*``).
+* ``slice_value``: one value of ``z`` for every grid point (a slice); or
+* ``energy`` and ``from_energy``: a caller's function that gives ``z`` on an
+  energy level from ``(system, params, y, x, energy)`` (a conservative model;
+  for EduBot, :func:`edubot_opt_problems.edubot.hd_at_energy`, passed in by the
+  caller so that this layer knows no model).
 
-As in the paper, arrows are drawn at a fraction of their length (1/20
-conservative, 1/10 damped) and the figure says so; maps without a next
-touchdown (roll-over, no return within ``t_max``) are left out. The figures
-are built on :class:`matplotlib.figure.Figure` (no ``pyplot``), so they work
-under any backend.
+Names and units of the axes come from the system: the chart's names
+(:attr:`~edubot_opt.model.hybrid.Section.chart_names`) and the unit of the
+state of the same name, if there is one. On the EduBot touchdown chart
+``(hd, th, thd)``: ``x = thd``, ``y = th``, ``z = hd``.
+
+As in the paper, arrows are drawn at a fraction of their length (1/20 on an
+energy level, 1/10 otherwise) and the title says so; maps without a next
+section crossing (roll-over, no return within ``t_max``) are left out. The
+figures are built on :class:`matplotlib.figure.Figure` (no ``pyplot``), so
+they work under any backend.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,24 +37,33 @@ from edubot_opt.core.errors import ModelError, OptionError
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.batch import BatchReturnMap, BatchStatus
 
-__all__ = ["VectorField", "vector_field", "plot_vector_field", "FixedPointMark"]
+__all__ = ["VectorField", "vector_field", "plot_vector_field", "FixedPointMark",
+           "EnergyToCoordinate", "axis_label"]
 
-_COORDS = ("hd", "th", "thd")
+#: ``from_energy(system, params, y, x, energy) -> z``: the first chart coordinate on an
+#: energy level; raises ``ValueError`` where the level has no section state
+EnergyToCoordinate = Callable[[HybridSystem, Mapping[str, float], float, float, float], float]
+
+
+def axis_label(name: str, unit: str) -> str:
+    """``'name [unit]'``, or ``name`` alone when it has no unit."""
+    return f"{name} [{unit}]" if unit else name
 
 
 @dataclass(frozen=True)
 class VectorField:
-    """Mirrored return map on a ``(thd, th)`` mesh of touchdown states.
+    """Return map on an ``(x, y)`` mesh of section states.
 
-    Arrays have shape ``(n_th, n_thd)``: row ``i`` is ``th[i]``, column ``j`` is ``thd[j]``.
+    Arrays have shape ``(n_y, n_x)``: row ``i`` is ``y[i]``, column ``j`` is ``x[j]``.
 
     Attributes
     ----------
-    TH, THD, HD
-        Start states (``HD`` from the energy or the slice; ``nan`` where the
-        energy level has no touchdown state).
-    TH_next, THD_next, HD_next
-        Chart coordinates of the mirrored next touchdown (``nan`` where not ``ok``).
+    X, Y, Z
+        Start states: the last, the second-to-last and (three-coordinate charts)
+        the first chart coordinate; ``Z`` is ``None`` on a two-coordinate chart and
+        ``nan`` where the energy level has no section state.
+    X_next, Y_next, Z_next
+        The same coordinates of the (mirrored) image (``nan`` where not ``ok``).
     ok
         The start state exists and returned to the section.
     status
@@ -55,50 +71,74 @@ class VectorField:
     time
         Return times (s).
     kind, value
-        ``'energy'`` (``value`` in J) or ``'hd_slice'`` (``value`` in m/s).
+        ``'energy'`` (``value`` in J), ``'slice'`` (``value`` of ``z``) or
+        ``'plane'`` (two-coordinate chart, ``value`` nan).
+    chart_names, chart_units
+        The chart's coordinate names and units (``''`` when unknown).
     model, params
         Model name and parameter vector.
     eval_time
         Wall time of the batched evaluation (s).
     """
 
-    TH: np.ndarray
-    THD: np.ndarray
-    HD: np.ndarray
-    TH_next: np.ndarray
-    THD_next: np.ndarray
-    HD_next: np.ndarray
+    X: np.ndarray
+    Y: np.ndarray
+    Z: np.ndarray | None
+    X_next: np.ndarray
+    Y_next: np.ndarray
+    Z_next: np.ndarray | None
     ok: np.ndarray
     status: np.ndarray
     time: np.ndarray
     kind: str
     value: float
+    chart_names: tuple[str, ...]
+    chart_units: tuple[str, ...]
     model: str
     params: np.ndarray
     eval_time: float
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.TH.shape  # type: ignore[return-value]
+        return self.X.shape  # type: ignore[return-value]
+
+    @property
+    def x_name(self) -> str:
+        return self.chart_names[-1]
+
+    @property
+    def y_name(self) -> str:
+        return self.chart_names[-2]
+
+    @property
+    def z_name(self) -> str | None:
+        return self.chart_names[0] if len(self.chart_names) == 3 else None
+
+    def label(self, name: str) -> str:
+        """Axis label ``'name [unit]'`` of chart coordinate ``name``."""
+        return axis_label(name, self.chart_units[self.chart_names.index(name)])
 
     @property
     def start(self) -> np.ndarray:
-        """``(n_th, n_thd, 3)`` start chart coordinates ``(hd, th, thd)``."""
-        return np.stack([self.HD, self.TH, self.THD], axis=-1)
+        """``(n_y, n_x, d)`` start chart coordinates, in chart order."""
+        cols = [self.Y, self.X] if self.Z is None else [self.Z, self.Y, self.X]
+        return np.stack(cols, axis=-1)
 
     @property
     def image(self) -> np.ndarray:
-        """``(n_th, n_thd, 3)`` mirrored images ``(hd, th, thd)``."""
-        return np.stack([self.HD_next, self.TH_next, self.THD_next], axis=-1)
+        """``(n_y, n_x, d)`` images, in chart order."""
+        cols = [self.Y_next, self.X_next] if self.Z_next is None else \
+            [self.Z_next, self.Y_next, self.X_next]
+        return np.stack(cols, axis=-1)
 
     @property
     def displacement(self) -> np.ndarray:
-        """``(n_th, n_thd, 3)`` image minus start (``nan`` where not ok)."""
+        """``(n_y, n_x, d)`` image minus start (``nan`` where not ok)."""
         return self.image - self.start
 
     @property
     def length(self) -> np.ndarray:
-        """Largest component of the full displacement (``hd, th, thd``), per grid point."""
+        """Largest component of the full displacement (every chart coordinate), per point."""
         return np.max(np.abs(self.displacement), axis=-1)
 
     @property
@@ -108,7 +148,7 @@ class VectorField:
 
     @property
     def no_return(self) -> np.ndarray:
-        """Grid points with no touchdown within the time limit (or the step budget)."""
+        """Grid points with no section crossing within the time limit (or the step budget)."""
         return np.isin(self.status, (BatchStatus.TIME_LIMIT, BatchStatus.RUNNING))
 
 
@@ -118,109 +158,134 @@ def _grid_axis(rng: Sequence[float], n: int, name: str) -> np.ndarray:
         raise OptionError(
             f"{name} = {tuple(rng)!r} is invalid: must be finite (low, high) with low < high"
         )
+    if n == 1:
+        return np.array([0.5 * (lo + hi)])
     return np.linspace(lo, hi, n)
+
+
+def _chart_units(system: HybridSystem, names: Sequence[str]) -> tuple[str, ...]:
+    """Unit of the state of each chart coordinate's name (``''``: no such state)."""
+    units = {s.name: s.unit for s in system.states}
+    return tuple(units.get(n, "") for n in names)
 
 
 def vector_field(
     system: HybridSystem,
     params: Sequence[float] | Mapping[str, float],
-    hd_slice: float | None = None,
+    slice_value: float | None = None,
     energy: float | None = None,
-    th_range: Sequence[float] = (-0.2, 0.2),
-    thd_range: Sequence[float] = (-3.0, 3.0),
+    y_range: Sequence[float] = (-0.2, 0.2),
+    x_range: Sequence[float] = (-3.0, 3.0),
     n: int | tuple[int, int] = 30,
     *,
+    from_energy: EnergyToCoordinate | None = None,
     batch: BatchReturnMap | None = None,
     **batch_options,
 ) -> VectorField:
-    """Evaluate the mirrored touchdown return map on an ``n x n`` ``(thd, th)`` mesh.
+    """Evaluate the (mirrored) section return map on an ``n x n`` ``(x, y)`` mesh.
 
     Parameters
     ----------
     system
-        The EduBot model (its section chart must be ``(hd, th, thd)``).
+        A model with a section of two or three chart coordinates.
     params
         Parameter vector or mapping.
-    hd_slice
-        Touchdown ``hd`` of every grid point (damped model; Fig. 5: ``-0.59``).
+    slice_value
+        Three-coordinate chart: the first coordinate of every grid point (EduBot
+        Fig. 5: ``hd = -0.59``).
     energy
-        Total energy (J) of every grid point (conservative model; ``hd < 0``
-        from the energy). Exactly one of ``hd_slice`` and ``energy`` is given.
-    th_range, thd_range
-        Mesh ranges (rad, rad/s), end points included.
+        Three-coordinate chart: the energy level of every grid point, with
+        ``from_energy``. On a three-coordinate chart exactly one of
+        ``slice_value`` and ``energy`` is given; on a two-coordinate chart neither.
+    y_range, x_range
+        Mesh ranges of the second-to-last and the last chart coordinate, end
+        points included.
     n
-        Mesh size: ``n`` or ``(n_th, n_thd)``; the paper uses 30 x 30.
+        Mesh size: ``n`` or ``(n_y, n_x)``; the paper uses 30 x 30.
+    from_energy
+        ``from_energy(system, params_dict, y, x, energy)``: the first coordinate on
+        the energy level (``ValueError`` where there is none). Required with ``energy``.
     batch
-        A :class:`~edubot_opt.sim.batch.BatchReturnMap` of ``system`` to reuse
-        (mirrored); otherwise one is built with ``batch_options`` (``h``,
-        ``t_max``, ``compile``, ...).
+        A mirrored :class:`~edubot_opt.sim.batch.BatchReturnMap` of ``system`` to
+        reuse; otherwise one is built with ``batch_options`` (``h``, ``t_max``, ...).
 
     Returns
     -------
     VectorField
     """
     sec = system.require_section()
-    if tuple(sec.chart_names) != _COORDS:
-        raise ModelError(f"vector_field needs the touchdown chart {_COORDS}, model "
-                         f"{system.name} has {sec.chart_names}")
-    if (hd_slice is None) == (energy is None):
-        raise OptionError("vector_field needs exactly one of hd_slice (damped model: an hd "
-                          "slice) and energy (conservative model: an energy level)")
-    n_th, n_thd = (n, n) if isinstance(n, (int, np.integer)) else (int(n[0]), int(n[1]))
-    if n_th < 1 or n_thd < 1:
+    names = tuple(sec.chart_names)
+    if len(names) not in (2, 3):
+        raise ModelError(f"vector_field needs a section chart of 2 or 3 coordinates; model "
+                         f"{system.name} has the chart {names}")
+    if len(names) == 3 and (slice_value is None) == (energy is None):
+        raise OptionError(f"vector_field needs exactly one of slice_value (a slice of "
+                          f"{names[0]}) and energy (an energy level) on the chart {names}")
+    if len(names) == 2 and (slice_value is not None or energy is not None):
+        raise OptionError(f"the chart {names} has two coordinates, both on the mesh: give "
+                          "neither slice_value nor energy")
+    if energy is not None and not callable(from_energy):
+        raise OptionError(f"energy = {energy!r} needs from_energy, a function giving "
+                          f"{names[0]} on the energy level (the model provides it)")
+    n_y, n_x = (n, n) if isinstance(n, (int, np.integer)) else (int(n[0]), int(n[1]))
+    if n_y < 1 or n_x < 1:
         raise OptionError(f"n = {n!r} is invalid: the mesh needs at least one point per axis")
     p = system.param_vector(params) if isinstance(params, Mapping) else np.asarray(params, float)
+    mirrored = sec.symmetry is not None
     if batch is None:
-        batch = BatchReturnMap(system, p, mirrored=True, **batch_options)
-    elif batch.system is not system or not batch.mirrored or not np.array_equal(batch.p, p):
-        raise ModelError("batch must be a mirrored BatchReturnMap of the same system and params")
+        batch = BatchReturnMap(system, p, mirrored=mirrored, **batch_options)
+    elif batch.system is not system or batch.mirrored != mirrored or \
+            not np.array_equal(batch.p, p):
+        raise ModelError("batch must be a BatchReturnMap of the same system and params "
+                         f"({'mirrored' if mirrored else 'not mirrored'})")
     elif batch_options:
         raise OptionError("give either batch or batch options, not both")
 
-    th = _grid_axis(th_range, n_th, "th_range") if n_th > 1 else np.array([np.mean(th_range)])
-    thd = _grid_axis(thd_range, n_thd, "thd_range") if n_thd > 1 else np.array(
-        [np.mean(thd_range)])
-    THD, TH = np.meshgrid(thd, th)
+    ys = _grid_axis(y_range, n_y, "y_range")
+    xs = _grid_axis(x_range, n_x, "x_range")
+    X, Y = np.meshgrid(xs, ys)
+    Z: np.ndarray | None = None
     if energy is not None:
-        from edubot_opt_problems.edubot import hd_at_energy
-
         pd = system.param_dict(p)
-        HD = np.full(TH.shape, np.nan)
-        for idx in np.ndindex(TH.shape):
+        Z = np.full(Y.shape, np.nan)
+        for idx in np.ndindex(Y.shape):
             try:
-                HD[idx] = hd_at_energy(system, pd, TH[idx], THD[idx], float(energy))
-            except ValueError:  # the energy level has no touchdown state here
+                Z[idx] = from_energy(system, pd, Y[idx], X[idx], float(energy))
+            except ValueError:  # the energy level has no section state here
                 pass
         kind, value = "energy", float(energy)
+    elif slice_value is not None:
+        Z = np.full(Y.shape, float(slice_value))
+        kind, value = "slice", float(slice_value)
     else:
-        HD = np.full(TH.shape, float(hd_slice))
-        kind, value = "hd_slice", float(hd_slice)
+        kind, value = "plane", float("nan")
 
-    exists = np.isfinite(HD)
-    Q = np.column_stack([HD[exists], TH[exists], THD[exists]])
+    exists = np.isfinite(Z) if Z is not None else np.ones(Y.shape, bool)
+    cols = [Y[exists], X[exists]] if Z is None else [Z[exists], Y[exists], X[exists]]
     t0 = time.perf_counter()
-    r = batch.evaluate(Q)
+    r = batch.evaluate(np.column_stack(cols))
     elapsed = time.perf_counter() - t0
 
     def scatter(vals, fill, dtype=float):
-        out = np.full(TH.shape, fill, dtype=dtype)
+        out = np.full(Y.shape, fill, dtype=dtype)
         out[exists] = vals
         return out
 
-    ok = scatter(r.ok, False, bool)
-    status = scatter(r.status, -1, int)
+    d = len(names)
     return VectorField(
-        TH=TH, THD=THD, HD=HD,
-        TH_next=scatter(r.q[:, 1], np.nan), THD_next=scatter(r.q[:, 2], np.nan),
-        HD_next=scatter(r.q[:, 0], np.nan), ok=ok, status=status,
-        time=scatter(r.time, np.nan), kind=kind, value=value, model=system.name,
-        params=p, eval_time=elapsed,
+        X=X, Y=Y, Z=Z,
+        X_next=scatter(r.q[:, d - 1], np.nan), Y_next=scatter(r.q[:, d - 2], np.nan),
+        Z_next=scatter(r.q[:, 0], np.nan) if d == 3 else None,
+        ok=scatter(r.ok, False, bool), status=scatter(r.status, -1, int),
+        time=scatter(r.time, np.nan), kind=kind, value=value, chart_names=names,
+        chart_units=_chart_units(system, names), model=system.name, params=p,
+        eval_time=elapsed,
     )
 
 
 @dataclass(frozen=True)
 class FixedPointMark:
-    """A fixed point to highlight: chart coordinates ``(hd, th, thd)`` and its multipliers."""
+    """A fixed point to highlight: its chart coordinates and its spectral radius."""
 
     q: np.ndarray
     spectral_radius: float
@@ -231,10 +296,8 @@ def _as_mark(fp) -> FixedPointMark:
     if isinstance(fp, FixedPointMark):
         return fp
     if hasattr(fp, "q0") and hasattr(fp, "floquet"):  # a GaitSolution
-        fl = fp.floquet()
-        first = "soft" if fp.q0[1] > 0 else "stiff"
-        return FixedPointMark(np.asarray(fp.q0, float), fl.spectral_radius,
-                              f"BVP gait ({first} leg first)")
+        return FixedPointMark(np.asarray(fp.q0, float), fp.floquet().spectral_radius,
+                              "BVP gait")
     q, rho, *rest = fp
     return FixedPointMark(np.asarray(q, float), float(rho), rest[0] if rest else "fixed point")
 
@@ -242,6 +305,10 @@ def _as_mark(fp) -> FixedPointMark:
 def _scale_text(scale: float) -> str:
     inv = 1.0 / scale
     return f"1/{inv:.0f}" if abs(inv - round(inv)) < 1e-9 else f"{scale:g}"
+
+
+def _fmt(v: float, unit: str) -> str:
+    return f"{v:.4g} {unit}".rstrip()
 
 
 def plot_vector_field(
@@ -252,26 +319,29 @@ def plot_vector_field(
     cmap: str = "viridis",
     title: str | None = None,
 ):
-    """Arrows from each grid point toward its mirrored image (Figs. 4 and 5 of the paper).
+    """Arrows from each grid point toward its image (Figs. 4 and 5 of the paper).
 
     Parameters
     ----------
     vf
         A :class:`VectorField`.
     scale
-        Arrow length as a fraction of the true displacement; default 1/20 for an
-        energy level (Fig. 4), 1/10 for an ``hd`` slice (Fig. 5). The figure states it.
+        Arrow length as a fraction of the true displacement; default 1/20 on an
+        energy level (Fig. 4), 1/10 otherwise (Fig. 5). The title states it, once.
     fixed_points
         Fixed points to highlight: :class:`~edubot_opt.orbit.solve.GaitSolution` objects
         (stability from their Floquet multipliers), :class:`FixedPointMark`, or
         ``(q, spectral_radius[, label])`` tuples. Filled marker: stable
-        (spectral radius < 1); hollow: not stable. The legend gives the spectral radius.
+        (spectral radius < 1); hollow: not stable. The legend gives the spectral
+        radius. On a slice, a fixed point off it is drawn as its projection onto
+        the mesh plane and labelled so, with its own ``z``.
     ax
         Axes to draw into; a new figure otherwise.
     cmap
-        Colour map of the image's ``hd``.
+        Colour map of the image's first coordinate (a two-coordinate chart: of
+        the arrow length).
     title
-        Title (a default names the model and the slice).
+        Title (a default names the model and the slice); the arrow scale is appended.
 
     Returns
     -------
@@ -284,44 +354,51 @@ def plot_vector_field(
     if not (np.isfinite(scale) and scale > 0):
         raise OptionError(f"scale = {scale!r} is invalid: must be a positive number")
     if ax is None:
-        fig = Figure(figsize=(7.0, 5.6), layout="constrained")
+        fig = Figure(figsize=(7.0, 6.4), layout="constrained")
         ax = fig.add_subplot()
     else:
         fig = ax.figure
     ok = vf.ok
-    X, Y = vf.THD[ok], vf.TH[ok]
-    U, V = scale * (vf.THD_next[ok] - X), scale * (vf.TH_next[ok] - Y)
-    C = vf.HD_next[ok]
+    X, Y = vf.X[ok], vf.Y[ok]
+    U, V = scale * (vf.X_next[ok] - X), scale * (vf.Y_next[ok] - Y)
+    z = vf.z_name
+    if z is not None:
+        C, clabel = vf.Z_next[ok], f"{vf.label(z)} of the image"
+    else:
+        C, clabel = np.hypot(vf.X_next[ok] - X, vf.Y_next[ok] - Y), "arrow length (unscaled)"
     if ok.any():
         qv = ax.quiver(X, Y, U, V, C, cmap=cmap, angles="xy", scale_units="xy", scale=1.0,
                        width=0.003, headwidth=3.5, headlength=4.0)
         cb = fig.colorbar(qv, ax=ax)
-        cb.set_label("hd of the image (m/s)")
+        cb.set_label(clabel)
     if (~ok).any():
-        ax.plot(vf.THD[~ok], vf.TH[~ok], "x", color="0.6", ms=3,
-                label=f"no touchdown: {int((~ok).sum())} maps omitted")
+        ax.plot(vf.X[~ok], vf.Y[~ok], "x", color="0.6", ms=3,
+                label=f"no return to the section: {int((~ok).sum())} maps omitted")
+    zunit = vf.chart_units[0] if z is not None else ""
     for k, fp in enumerate(fixed_points):
         mk = _as_mark(fp)
         stable = mk.spectral_radius < 1.0
         color = f"C{(k + 3) % 10}"
-        off = ""
-        if vf.kind == "hd_slice" and abs(mk.q[0] - vf.value) > 1e-6:
-            off = f", hd* = {mk.q[0]:.4g} off this slice"
-        ax.plot(mk.q[2], mk.q[1], "o", ms=10, mew=2, color=color,
+        where = ""
+        if vf.kind == "slice" and abs(mk.q[0] - vf.value) > 1e-6:
+            where = (f"; projection, {z}* = {_fmt(mk.q[0], zunit)} "
+                     f"(off this slice {z} = {_fmt(vf.value, zunit)})")
+        ax.plot(mk.q[-1], mk.q[-2], "o", ms=10, mew=2, color=color,
                 mfc=color if stable else "none", ls="none",
                 label=f"{mk.label}: {'stable' if stable else 'unstable'}, "
-                      f"spectral radius {mk.spectral_radius:.4g}{off}")
-    ax.set_xlabel("thd at touchdown (rad/s)")
-    ax.set_ylabel("th at touchdown (rad)")
+                      f"spectral radius {mk.spectral_radius:.4g}{where}")
+    ax.set_xlabel(vf.label(vf.x_name))
+    ax.set_ylabel(vf.label(vf.y_name))
     st = _scale_text(scale)
     if title is None:
-        where = (f"energy E = {vf.value:.4g} J" if vf.kind == "energy"
-                 else f"slice hd = {vf.value:.4g} m/s")
-        title = f"{vf.model}: mirrored return map, {where}; arrows scaled by {st}"
-    elif "scaled" not in title:
-        title = f"{title} (arrows scaled by {st})"
+        where = {"energy": f"energy level E = {vf.value:.4g} J",
+                 "slice": f"slice {z} = {_fmt(vf.value, zunit)}",
+                 "plane": "section"}[vf.kind]
+        title = f"{vf.model}: return map on the {where}"
+    if "scaled" not in title:
+        title = f"{title}; arrows scaled by {st}"
     ax.set_title(title, fontsize=9)
-    ax.text(0.01, 0.99, f"arrows scaled by {st}", transform=ax.transAxes, va="top",
-            ha="left", fontsize=8, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
-    ax.legend(loc="lower right", fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        # below the axes: the mesh fills the whole frame, so any corner hides arrows
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), fontsize=7, frameon=False)
     return fig
