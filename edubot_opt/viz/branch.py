@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from edubot_opt.core.errors import EdubotOptError
 from edubot_opt.core.files import write_atomic
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.model.registry import model_from_info
 
 __all__ = ["plot_bifurcation", "plot_spectral_radius", "plot_max_roll", "save_figure",
            "SPECIAL_MARKERS"]
@@ -42,13 +46,59 @@ SPECIAL_MARKERS: dict[str, tuple[str, str, str]] = {
     "sequence_change": ("X", "SC", "sequence change"),
 }
 
-#: state order of the EduBot touchdown state, used when a branch carries no system
-_DEFAULT_STATES = ("h", "hd", "th", "thd")
+#: attribute under which :func:`edubot_opt.io.persistence.load_branch` keeps the stored
+#: model record (``name``, ``info``, ``state_names``, ...) of a loaded branch
+_STORED_CONTEXT = "_persistence_context"
 
-_UNITS = {"h": "m", "hd": "m/s", "th": "rad", "thd": "rad/s"}
-_PARAM_UNITS = {"k1": "N/m", "k2": "N/m", "B1": "N s/m", "B2": "N s/m", "M": "kg",
-                "J": "kg m^2", "w": "m", "l0": "m", "g": "m/s^2", "gamma": "",
-                "energy": "J"}
+
+@dataclass(frozen=True)
+class _ModelView:
+    """What the plots need of a branch's model: state names and units, parameter units."""
+
+    states: tuple[str, ...]
+    state_units: dict[str, str]
+    param_units: dict[str, str]
+
+    def state_label(self, name: str) -> str:
+        unit = self.state_units.get(name, "")
+        return f"{name} [{unit}]" if unit else name
+
+    def param_label(self, name: str) -> str:
+        unit = self.param_units.get(name, "")
+        return f"{name} [{unit}]" if unit else name
+
+
+def _view_of_system(system: HybridSystem) -> _ModelView:
+    return _ModelView(tuple(system.state_names), {s.name: s.unit for s in system.states},
+                      {q.name: q.unit for q in system.parameters})
+
+
+def _model_view(branch, system: HybridSystem | None = None) -> _ModelView:
+    """Names and units of ``branch``'s model, from the best source there is.
+
+    In order: ``system`` (given by the caller), a point's solution, the model
+    record of a branch loaded from a file (the model rebuilt from it for the
+    units; its stored state names if that fails), and last the state count of
+    the points (names ``x1, x2, ...``, no units). Never a table of one model.
+    """
+    if system is None:
+        for p in branch.points:
+            sol = getattr(p, "solution", None)
+            if sol is not None:
+                system = sol.system
+                break
+    if system is not None:
+        return _view_of_system(system)
+    record = (getattr(branch, _STORED_CONTEXT, None) or {}).get("model")
+    if isinstance(record, Mapping):
+        try:
+            return _view_of_system(model_from_info(record.get("info", {}), name=branch.model))
+        except (EdubotOptError, TypeError, ValueError, KeyError):
+            names = record.get("state_names")
+            if isinstance(names, list) and all(isinstance(n, str) for n in names):
+                return _ModelView(tuple(names), {}, {})
+    nx = max((len(p.z0) for p in branch.points), default=0)
+    return _ModelView(tuple(f"x{i + 1}" for i in range(nx)), {}, {})
 
 
 # ----------------------------------------------------------------- helpers
@@ -69,28 +119,6 @@ def _labels(branches: list, labels: Sequence[str] | None) -> list[str | None]:
     if len(labels) != len(branches):
         raise ValueError(f"{len(labels)} labels for {len(branches)} branches")
     return labels
-
-
-def _state_names(branch) -> tuple[str, ...]:
-    for p in branch.points:
-        sol = getattr(p, "solution", None)
-        if sol is not None:
-            return tuple(sol.system.state_names)
-    return _DEFAULT_STATES
-
-
-def _param_label(branch) -> str:
-    name = branch.param
-    unit = _PARAM_UNITS.get(name, "")
-    for p in branch.points:
-        sol = getattr(p, "solution", None)
-        if sol is not None and name != "energy":
-            try:
-                unit = sol.system.parameter(name).unit
-            except Exception:  # noqa: BLE001 - fall back to the table
-                pass
-            break
-    return f"{name} [{unit}]" if unit else name
 
 
 def _runs(mu: np.ndarray, y: np.ndarray, stable: np.ndarray):
@@ -193,62 +221,77 @@ def _mark_specials(ax: Axes, branch, value: Callable, color, seen: set,
         v = _special_value(sp, value)
         if v is None:
             continue
-        marker, short, text = SPECIAL_MARKERS[sp.type]
+        marker, _, text = SPECIAL_MARKERS[sp.type]
         ax.plot([sp.param], [v], linestyle="none", marker=marker, markersize=8,
                 markerfacecolor="white", markeredgecolor=color, markeredgewidth=1.6, zorder=5)
         seen.add(sp.type)
         if labels is not None:
-            labels.append((sp.param, v, f"{short} {sp.param:.6g}", color))
+            labels.append((sp.param, v, f"{text} at {branch.param} = {sp.param:.6g}", color))
 
 
-def _write_labels(ax: Axes, labels: list) -> None:
-    """Write the special-point labels; labels of nearby points are stacked, not overlapped.
+def _write_labels(ax: Axes, labels: list, fontsize: float = 7.5) -> None:
+    """Write the special-point labels inside the axes, none on top of another.
 
-    Points closer than 8 % of the parameter axis and 15 % of the value axis form
-    a group; its labels sit one above the other over the group's highest marker.
+    Each label goes beside its marker (to the right in the left half of the
+    axes, to the left in the right half), above or below it, moved further up
+    or down in steps of one line until it overlaps no label placed before and
+    lies inside the frame; a thin leader line ties it to its marker. Sizes are
+    estimated from the font size (no renderer needed).
     """
     if not labels:
         return
-    x0, x1 = ax.get_xlim()
-    y0, y1 = ax.get_ylim()
-    near_x, near_y = 0.08 * abs(x1 - x0), 0.15 * abs(y1 - y0)
-    groups: list[list] = []
-    for lab in sorted(labels, key=lambda r: r[0]):
-        for group in groups:
-            if any(abs(lab[0] - g[0]) <= near_x and abs(lab[1] - g[1]) <= near_y
-                   for g in group):
-                group.append(lab)
-                break
-        else:
-            groups.append([lab])
-    for group in groups:
-        top = max(v for _, v, _, _ in group)
-        for level, (mu, _, text, color) in enumerate(group):
-            ax.annotate(text, (mu, top), xytext=(-8, 9 + 12 * level), textcoords="offset points",
-                        fontsize=8, color=color, ha="right", va="bottom",
-                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
-                              "alpha": 0.75})
+    ax.get_xlim(), ax.get_ylim()  # settle the autoscaled limits before transforming
+    frame = ax.bbox
+    to_px = ax.figure.dpi / 72.0
+    h = 1.35 * fontsize * to_px
+    gap = 6 * to_px
+    placed: list[tuple[float, float, float, float]] = []
+
+    def free(box) -> bool:
+        x0, y0, x1, y1 = box
+        inside = frame.x0 <= x0 and x1 <= frame.x1 and frame.y0 <= y0 and y1 <= frame.y1
+        return inside and all(x1 <= b[0] or b[2] <= x0 or y1 <= b[1] or b[3] <= y0
+                              for b in placed)
+
+    for mu, v, text, color in sorted(labels, key=lambda r: -r[1]):
+        px, py = ax.transData.transform((mu, v))
+        w = 0.6 * fontsize * to_px * len(text) + 4 * to_px
+        x0 = px + gap if px < 0.5 * (frame.x0 + frame.x1) else px - gap - w
+        x0 = min(max(x0, frame.x0 + 1), frame.x1 - w - 1)
+        tries = [py + gap, py - gap - h]
+        for k in range(1, 40):
+            tries += [py + gap + k * h, py - gap - h - k * h]
+        y0 = next((y for y in tries if free((x0, y, x0 + w, y + h))), tries[0])
+        placed.append((x0, y0, x0 + w, y0 + h))
+        ax.annotate(text, (mu, v), xytext=((x0 - px) / to_px, (y0 - py) / to_px),
+                    textcoords="offset points", fontsize=fontsize, color=color, ha="left",
+                    va="bottom", annotation_clip=False,
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
+                          "alpha": 0.8},
+                    arrowprops={"arrowstyle": "-", "color": color, "lw": 0.6,
+                                "shrinkA": 0, "shrinkB": 5})
 
 
 def _legend(ax: Axes, seen: set, names: list, colors: list) -> None:
-    """Legend: one solid line per labelled branch, the line styles, the special points."""
+    """Legend outside the data, right of the axes: branches, line styles, special points."""
     handles = [Line2D([], [], color=c, linestyle="-", linewidth=1.6)
                for n, c in zip(names, colors, strict=True) if n]
     labels = [n for n in names if n]
     handles += [Line2D([], [], color="0.3", linestyle="-"),
                 Line2D([], [], color="0.3", linestyle="--")]
     labels += ["stable", "unstable"]
-    for typ, (marker, short, text) in SPECIAL_MARKERS.items():
+    for typ, (marker, _, text) in SPECIAL_MARKERS.items():
         if typ in seen:
             handles.append(Line2D([], [], linestyle="none", marker=marker, markersize=7,
                                   markerfacecolor="white", markeredgecolor="0.3"))
-            labels.append(f"{short}: {text}")
-    ax.legend(handles, labels, fontsize=8, loc="best", framealpha=0.85)
+            labels.append(text)
+    ax.legend(handles, labels, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              borderaxespad=0.0, frameon=False)
 
 
 def _new_axes(n: int, ax, height: float = 2.8) -> tuple[Figure, list[Axes]]:
     if ax is None:
-        fig = Figure(figsize=(7.0, 1.2 + height * n), layout="constrained")
+        fig = Figure(figsize=(8.6, 1.2 + height * n), layout="constrained")
         axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0].tolist()
         return fig, axes
     axes = list(ax) if isinstance(ax, (list, tuple, np.ndarray)) else [ax]
@@ -268,49 +311,60 @@ def _title(branches: list) -> str:
 
 # ----------------------------------------------------------------- figures
 def plot_bifurcation(branch, ax=None, labels: Sequence[str] | None = None,
-                     annotate: bool = True) -> Figure:
-    """Touchdown roll angle and roll rate against the parameter (the paper's Fig. 7).
+                     annotate: bool = True, states: Sequence[str] | None = None,
+                     system: HybridSystem | None = None) -> Figure:
+    """Two section states against the parameter (EduBot: roll and roll rate, Fig. 7).
 
     Parameters
     ----------
     branch
         A :class:`~edubot_opt.continuation.engine.Branch` or a sequence of them.
     ax
-        Two axes (``th``, then ``thd``) to draw into; by default a new figure.
+        Two axes to draw into; by default a new figure.
     labels
         Legend label of each branch (default: the branch's ``label`` attribute, if any).
     annotate
         Write the type and parameter value next to every special point.
+    states
+        The two states plotted (default: the model's last two; EduBot ``th, thd``).
+    system
+        The model, for names and units, when the branch carries no solution
+        and was not loaded from a file (see :func:`_model_view`).
     """
     branches = _branches(branch)
     names = _labels(branches, labels)
     fig, axes = _new_axes(2, ax)
+    view = _model_view(branches[0], system)
+    shown = tuple(states) if states is not None else view.states[-2:]
+    if len(shown) != 2 or any(s not in view.states for s in shown):
+        raise ValueError(f"states = {tuple(shown)!r}: give two of the model's states "
+                         f"{view.states}")
     seen: set = set()
-    pending: dict[str, list] = {"th": [], "thd": []}
+    pending: dict[str, list] = {s: [] for s in shown}
     for b, lab, color in zip(branches, names, _colors(len(branches)), strict=True):
-        states = _state_names(b)
         if not b.points:
             continue
-        for a, state in zip(axes, ("th", "thd"), strict=True):
-            k = states.index(state)
+        bview = view if b is branches[0] else _model_view(b, system)
+        for a, state in zip(axes, shown, strict=True):
+            k = bview.states.index(state)
             mu, y, stable = _curve(b, lambda pt, k=k: pt.z0[k])
             _draw_branch(a, mu, y, stable, color, lab)
             _mark_specials(a, b, lambda pt, k=k: pt.z0[k], color, seen,
                            pending[state] if annotate else None)
-    for a, state in zip(axes, ("th", "thd"), strict=True):
-        a.set_ylabel(f"touchdown {state} [{_UNITS[state]}]")
+    for a, state in zip(axes, shown, strict=True):
+        a.set_ylabel(f"section {view.state_label(state)}")
         a.grid(True, alpha=0.3)
         a.margins(x=0.04, y=0.16)  # room for the special-point labels
         _write_labels(a, pending[state])
     axes[0].axhline(0.0, color="0.5", linewidth=0.8)
-    axes[-1].set_xlabel(_param_label(branches[0]))
-    axes[0].set_title(f"Touchdown roll state, {_title(branches)}")
+    axes[-1].set_xlabel(view.param_label(branches[0].param))
+    axes[0].set_title(f"Section state at each gait, {_title(branches)}", fontsize=10)
     _legend(axes[0], seen, names, _colors(len(branches)))
     return fig
 
 
 def plot_spectral_radius(branch, ax=None, labels: Sequence[str] | None = None,
-                         annotate: bool = True) -> Figure:
+                         annotate: bool = True, system: HybridSystem | None = None) -> Figure:
     """Spectral radius of the half-stride multipliers against the parameter (1 dotted)."""
     branches = _branches(branch)
     names = _labels(branches, labels)
@@ -325,8 +379,8 @@ def plot_spectral_radius(branch, ax=None, labels: Sequence[str] | None = None,
         _mark_specials(a, b, _rho_of, color, seen, pending if annotate else None)
     a.axhline(1.0, color="0.4", linewidth=0.9, linestyle=":")
     a.set_ylabel("spectral radius (half stride)")
-    a.set_xlabel(_param_label(branches[0]))
-    a.set_title(f"Largest |multiplier|, {_title(branches)}")
+    a.set_xlabel(_model_view(branches[0], system).param_label(branches[0].param))
+    a.set_title(f"Largest |multiplier|, {_title(branches)}", fontsize=10)
     a.grid(True, alpha=0.3)
     a.margins(x=0.04, y=0.1)
     _write_labels(a, pending)
@@ -342,8 +396,8 @@ def _rho_of(pt) -> float:
 
 
 def plot_max_roll(branch, ax=None, labels: Sequence[str] | None = None,
-                  annotate: bool = True) -> Figure:
-    """Largest ``|th|`` over the orbit (degrees) against the parameter.
+                  annotate: bool = True, system: HybridSystem | None = None) -> Figure:
+    """Largest ``|th|`` over the orbit (rad) against the parameter.
 
     Uses ``BranchPoint.measures['max_abs_th']`` (recorded when the branch was
     continued with ``measures=True``); points without it are left out, and a
@@ -361,23 +415,25 @@ def plot_max_roll(branch, ax=None, labels: Sequence[str] | None = None,
             continue
         any_data = True
         mu = np.array([p.param for p in pts])
-        deg = np.degrees([p.measures["max_abs_th"] for p in pts])
+        roll = np.array([p.measures["max_abs_th"] for p in pts], float)
         stable = np.array([bool(p.stable) for p in pts])
-        _draw_branch(a, mu, deg, stable, color, lab)
+        _draw_branch(a, mu, roll, stable, color, lab)
         # special points carry no measures: place markers on the curve by interpolation
         order = np.argsort(mu)
 
-        def interp(pt, mu=mu[order], deg=deg[order]):
-            return float(np.interp(pt.param, mu, deg)) if mu[0] <= pt.param <= mu[-1] \
+        def interp(pt, mu=mu[order], roll=roll[order]):
+            return float(np.interp(pt.param, mu, roll)) if mu[0] <= pt.param <= mu[-1] \
                 else math.nan
 
         _mark_specials(a, b, interp, color, seen, pending if annotate else None)
     if not any_data:
         a.text(0.5, 0.5, "no orbit measures recorded (max_abs_th)", ha="center",
                va="center", transform=a.transAxes, color="0.4")
-    a.set_ylabel("max |th| over the orbit [deg]")
-    a.set_xlabel(_param_label(branches[0]))
-    a.set_title(f"Largest roll angle, {_title(branches)}")
+    view = _model_view(branches[0], system)
+    unit = view.state_units.get("th", "")
+    a.set_ylabel(f"max |th| over the orbit [{unit}]" if unit else "max |th| over the orbit")
+    a.set_xlabel(view.param_label(branches[0].param))
+    a.set_title(f"Largest roll angle, {_title(branches)}", fontsize=10)
     a.grid(True, alpha=0.3)
     a.margins(x=0.04, y=0.1)
     _write_labels(a, pending)

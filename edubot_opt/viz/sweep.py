@@ -1,10 +1,10 @@
 """Existence and stability maps of two-parameter sweeps (:mod:`edubot_opt.study.sweep`).
 
-* :func:`plot_stability_map`: filled contours of the spectral radius where the
-  gait exists, the stable region outlined (solid) and the unit level of the
-  spectral radius (dashed), points without a gait marked by their status;
+* :func:`plot_stability_map`: the spectral radius where the gait exists, one
+  cell per grid point, the stable region outlined along the cell edges (solid;
+  :func:`region_border`), points without a gait marked by their status;
 * :func:`plot_sequence_map`: regions by event sequence (one colour per word);
-* :func:`plot_measure_map`: filled contours of an orbit measure (``max_roll``).
+* :func:`plot_measure_map`: an orbit measure (``max_roll``), one cell per grid point.
 
 Every function takes the sweep's :class:`xarray.Dataset` (as returned by
 :func:`~edubot_opt.study.sweep.run_sweep` or loaded by
@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -33,7 +34,8 @@ from matplotlib.patches import Patch
 from edubot_opt.study.sweep import Status
 from edubot_opt.viz.branch import SPECIAL_MARKERS, _runs, save_figure
 
-__all__ = ["plot_stability_map", "plot_sequence_map", "plot_measure_map", "save_sweep_figures"]
+__all__ = ["plot_stability_map", "plot_sequence_map", "plot_measure_map", "save_sweep_figures",
+           "region_border"]
 
 #: marker, colour and legend text of points without a gait
 _STATUS_MARKERS = {
@@ -66,6 +68,38 @@ def _grid(ds, name: str, x: str, y: str) -> np.ndarray:
 def _label(ds, name: str) -> str:
     unit = str(ds[name].attrs.get("units", "") or "")
     return f"{name} [{unit}]" if unit else name
+
+
+def _cell_edges(v: np.ndarray) -> np.ndarray:
+    """Cell edges of grid values ``v`` as ``pcolormesh(shading='nearest')`` draws them:
+    half-way between neighbours, half a spacing beyond the end values."""
+    v = np.asarray(v, float)
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def region_border(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> list[np.ndarray]:
+    """Segments on the cell edges that separate the cells of ``mask`` from the others.
+
+    ``mask`` is ``(len(ys), len(xs))``. Each segment is a ``(2, 2)`` array of its
+    end points ``(x, y)``; the frame of the grid counts as outside, so a region
+    touching it is closed along the frame. The segments lie exactly on the
+    edges of the cells that :func:`matplotlib.axes.Axes.pcolormesh` (``nearest``)
+    draws for the same grid.
+    """
+    m = np.pad(np.asarray(mask, bool), 1, constant_values=False)
+    ex, ey = _cell_edges(xs), _cell_edges(ys)
+    segs: list[np.ndarray] = []
+    # vertical edges: between columns j-1 and j of the padded mask (edge ex[j-1])
+    dv = m[1:-1, 1:] != m[1:-1, :-1]
+    for i, j in zip(*np.nonzero(dv), strict=True):
+        segs.append(np.array([[ex[j], ey[i]], [ex[j], ey[i + 1]]]))
+    dh = m[1:, 1:-1] != m[:-1, 1:-1]
+    for i, j in zip(*np.nonzero(dh), strict=True):
+        segs.append(np.array([[ex[j], ey[i]], [ex[j + 1], ey[i]]]))
+    return segs
 
 
 def _figure(ax: Axes | None) -> tuple[Figure, Axes, bool]:
@@ -133,11 +167,11 @@ def _overlay_branches(ax: Axes, ds, x: str, y: str, branches, labels, handles) -
 def _finish(ax: Axes, ds, x: str, y: str, handles: list, title: str, own: bool) -> None:
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
-    xs, ys = np.asarray(ds[x].values), np.asarray(ds[y].values)
-    if len(xs) > 1:
-        ax.set_xlim(min(xs), max(xs))
-    if len(ys) > 1:
-        ax.set_ylim(min(ys), max(ys))
+    xs, ys = np.asarray(ds[x].values, float), np.asarray(ds[y].values, float)
+    # the cells' outer edges: the whole of every edge cell is shown
+    ex, ey = _cell_edges(np.sort(xs)), _cell_edges(np.sort(ys))
+    ax.set_xlim(ex[0], ex[-1])
+    ax.set_ylim(ey[0], ey[-1])
     ax.set_title(title, fontsize=10)
     if not handles:
         return
@@ -156,9 +190,9 @@ def _title(ds, what: str) -> str:
 
 # -------------------------------------------------------------------- maps
 def plot_stability_map(ds, x: str | None = None, y: str | None = None, branches=None,
-                       labels: Sequence[str] | None = None, ax: Axes | None = None,
-                       levels: int = 12) -> Figure:
-    """Spectral radius where the gait exists; stable region outlined; other points marked.
+                       labels: Sequence[str] | None = None, ax: Axes | None = None
+                       ) -> Figure:
+    """Spectral radius where the gait exists (cells); stable region outlined; others marked.
 
     Parameters
     ----------
@@ -170,8 +204,6 @@ def plot_stability_map(ds, x: str | None = None, y: str | None = None, branches=
         Continuation branches in ``x`` or ``y`` to draw on the map, and their legend labels.
     ax
         Axes to draw into (default: a new figure).
-    levels
-        Number of filled-contour levels.
 
     Returns
     -------
@@ -184,23 +216,20 @@ def plot_stability_map(ds, x: str | None = None, y: str | None = None, branches=
     rho = np.where(conv, _grid(ds, "spectral_radius", x, y), np.nan)
     xs, ys = np.asarray(ds[x].values), np.asarray(ds[y].values)
     handles: list = []
-    if np.any(conv) and len(xs) > 1 and len(ys) > 1:
+    if np.any(conv):
         lo, hi = float(np.nanmin(rho)), float(np.nanmax(rho))
         if hi - lo < 1e-12:
             lo, hi = lo - 0.05, hi + 0.05
-        cs = ax.contourf(xs, ys, np.ma.masked_invalid(rho), levels=np.linspace(lo, hi, levels),
-                         cmap="viridis")
-        fig.colorbar(cs, ax=ax, label="spectral radius (half-stride)", format="%.3g")
-        stable = np.where(conv, _grid(ds, "stable", x, y).astype(float), 0.0)
+        # one cell per grid point, so that the border below runs along cell edges
+        mesh = ax.pcolormesh(xs, ys, np.ma.masked_invalid(rho), cmap="viridis", vmin=lo,
+                             vmax=hi, shading="nearest")
+        fig.colorbar(mesh, ax=ax, label="spectral radius (half-stride)", format="%.3g")
+        stable = conv & _grid(ds, "stable", x, y).astype(bool)
         if 0 < np.sum(stable) < stable.size:
-            ax.contour(xs, ys, stable, levels=[0.5], colors="k", linewidths=1.8)
+            ax.add_collection(LineCollection(region_border(stable, xs, ys), colors="k",
+                                             linewidths=1.8, zorder=4))
             handles.append(Line2D([], [], color="k", linewidth=1.8,
-                                  label="border of the stable region"))
-        if lo < 1.0 < hi:
-            ax.contour(xs, ys, np.ma.masked_invalid(rho), levels=[1.0], colors="w",
-                       linestyles="--", linewidths=1.2)
-            handles.append(Line2D([], [], color="0.6", linestyle="--",
-                                  label="spectral radius 1"))
+                                  label="border of the stable region (cell edges)"))
     X, Y = np.meshgrid(xs, ys)
     if np.any(conv):
         sm = conv & _grid(ds, "stable", x, y).astype(bool)
@@ -250,8 +279,8 @@ def plot_sequence_map(ds, x: str | None = None, y: str | None = None, branches=N
 
 def plot_measure_map(ds, var: str = "max_roll", x: str | None = None, y: str | None = None,
                      branches=None, labels: Sequence[str] | None = None,
-                     ax: Axes | None = None, levels: int = 12) -> Figure:
-    """Filled contours of an orbit measure (default ``max_roll``) where the gait exists."""
+                     ax: Axes | None = None) -> Figure:
+    """An orbit measure (default ``max_roll``) where the gait exists, one cell per point."""
     x, y = _axes_names(ds, x, y)
     if var not in ds:
         have = ", ".join(k for k in ds.data_vars if str(k).startswith("max_"))
@@ -261,15 +290,15 @@ def plot_measure_map(ds, var: str = "max_roll", x: str | None = None, y: str | N
     val = np.where(conv, _grid(ds, var, x, y), np.nan)
     xs, ys = np.asarray(ds[x].values), np.asarray(ds[y].values)
     handles: list = []
-    if np.any(conv) and len(xs) > 1 and len(ys) > 1:
+    if np.any(conv):
         lo, hi = float(np.nanmin(val)), float(np.nanmax(val))
         if hi - lo < 1e-12:
             lo, hi = lo - 1e-3, hi + 1e-3
-        cs = ax.contourf(xs, ys, np.ma.masked_invalid(val), levels=np.linspace(lo, hi, levels),
-                         cmap="magma")
+        mesh = ax.pcolormesh(xs, ys, np.ma.masked_invalid(val), cmap="magma", vmin=lo,
+                             vmax=hi, shading="nearest")
         unit = ds[var].attrs.get("units", "rad" if var == "max_roll" else "")
         name = ds[var].attrs.get("long_name", var)
-        fig.colorbar(cs, ax=ax, label=f"{name} [{unit}]" if unit else name, format="%.3g")
+        fig.colorbar(mesh, ax=ax, label=f"{name} [{unit}]" if unit else name, format="%.3g")
     _mark_status(ax, ds, x, y, handles)
     _overlay_branches(ax, ds, x, y, branches, labels, handles)
     _finish(ax, ds, x, y, handles, _title(ds, var.replace("_", " ")), own)
