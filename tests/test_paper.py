@@ -46,6 +46,8 @@ A = np.array([-0.32, 0.02, -0.77])
 B = np.array([-0.30, -0.03, 0.60])
 FPS = {"dominant": A, "suppressed": B}
 DOMINANT_WORD = "TD1 TD2 MC2 MC1 LO1 LO2 TD2"
+#: the edubot preset's dominant fixed point (BVP, to ~1e-8; problems/edubot.py's GAIT_SEEDS note)
+EDUBOT_DOMINANT_Q = (-0.32151403, 0.01986953, -0.77409563)
 
 
 # ------------------------------------------------------------------ fixtures
@@ -343,6 +345,58 @@ def test_figure_functions_write_files(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))  # atomic writes leave no temporary files
 
 
+def _axis_labels(fig):
+    return [t for ax in fig.axes for t in (ax.get_xlabel(), ax.get_ylabel()) if t]
+
+
+def test_figures_label_axes_as_name_unit_with_roll_in_rad():
+    tr = _trajectory()
+    res = _results()
+    figs = [plot_roll_height([tr]), plot_perturbations(res.perturbations),
+            plot_roll_vs_k1(res.trajectories, res.sweep), plot_touchdown_state(res.sweep),
+            plot_leg_forces([tr]), plot_table1_comparison(res.sweep, load_table1(), 2000.0)]
+    labels = [lab for f in figs for lab in _axis_labels(f)]
+    assert labels and not any("deg" in lab or "(" in lab for lab in labels), labels
+    assert "roll th [rad]" in labels and "k1 [N/m]" in labels
+    # roll is plotted in rad: the synthetic trajectory's 0.2 rad amplitude, not 11.5 deg
+    (line,) = figs[0].axes[0].get_lines()[:1]
+    assert max(line.get_ydata()) == pytest.approx(0.2, rel=1e-3)
+    # legends of the time plots sit outside the data (right of the axes, or above)
+    ax = figs[4].axes[0]
+    assert ax.get_legend().get_bbox_to_anchor().x0 >= ax.bbox.x1 - 1
+    assert figs[0].legends and figs[0].axes[0].get_legend() is None
+
+
+def test_negative_forces_are_explained_not_hidden():
+    tr = _trajectory()
+    tr.middle[5] = -3.25  # a damper pull before a rest-length liftoff
+    fig = plot_leg_forces([tr])
+    notes = [t.get_text() for t in fig.axes[0].texts]
+    assert any("min -3.2 N" in t and "rest-length liftoff" in t for t in notes)
+    assert min(fig.axes[0].get_lines()[0].get_ydata()) == -3.25  # drawn as computed
+    assert not [t for t in plot_leg_forces([_trajectory()]).axes[0].texts
+                if "liftoff" in t.get_text()]
+
+
+def test_summary_tables_have_units_and_readable_evidence(tmp_path):
+    res = _results()
+    claims = evaluate_claims(res)
+    text = summary_markdown(res, claims, {}, tmp_path)
+    assert "| name | value | unit | source |" in text
+    assert "| k1 | 1000 | N/m |" in text and "| J | " in text and " | kg m^2 | " in text
+    assert "| gamma | 1.5 | 1 |" in text
+    # claim (v): a short table cell and its runs as a sub-list
+    row = next(line for line in text.splitlines() if line.startswith("| v |"))
+    assert "(details: [claim (v)](#evidence-of-claim-v))" in row and len(row) < 600
+    sec = text.split("### Evidence of claim (v)")[1].split("\n## ")[0]
+    items = [line for line in sec.splitlines() if line.lstrip().startswith("- ")]
+    assert any(line.startswith("- k1 = 1000") for line in items)
+    assert any(line.startswith("  - before the kicks: dominant") for line in items)
+    # claim (iii) in rad, with the paper's wording quoted
+    assert "0.262 rad (the paper: \"15 degrees\"" in claims[2].statement
+    assert "deg" not in claims[2].evidence and "deg" not in claims[3].evidence
+
+
 def test_real_figures_from_a_solved_gait(tmp_path, dominant, params):
     tr = gait_trajectory(dominant, half_strides=6, params=params)
     _check_written(plot_roll_height(tr), tmp_path, "f3")
@@ -368,7 +422,8 @@ def test_claims_are_computed_from_results():
     assert v == {"i": "holds", "ii": "undetermined", "iii": "holds", "iv": "holds",
                  "v": "holds"}
     claims = evaluate_claims(res)
-    assert "1.3369" in claims[0].evidence and "12.2" in claims[2].evidence
+    # roll in rad: the record's 12.2 deg is 0.2129 rad
+    assert "1.3369" in claims[0].evidence and f"{math.radians(12.2):.4g}" in claims[2].evidence
     # change a result: the table follows
     stable_cons = dataclasses.replace(res.conservative, spectral_radius=0.9, stable=True)
     assert _verdicts(dataclasses.replace(res, conservative=stable_cons))["i"] == "fails"
@@ -431,6 +486,6 @@ def test_make_figures_quick_end_to_end(tmp_path):
     assert v["i"].verdict == "holds" and "1.3368" in v["i"].evidence
     assert v["iii"].verdict == "holds"
     dom = fr.results.gaits["dominant"]
-    assert dom.found and np.allclose(dom.q0, DOMINANT_SEED, atol=1e-7)
+    assert dom.found and np.allclose(dom.q0, EDUBOT_DOMINANT_Q, atol=1e-7)
     assert fr.results.perturbations[1000.0].segments[0].label == "dominant"
     assert (tmp_path / "summary.md").exists()

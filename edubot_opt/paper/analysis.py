@@ -47,7 +47,7 @@ from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions, SimStatus, simulate
 
 __all__ = [
-    "PAPER_K", "PERTURBATION_K1", "PAPER_KICKS", "PAPER_KICK_AT", "TILT_LIMIT_DEG",
+    "PAPER_K", "PERTURBATION_K1", "PAPER_KICKS", "PAPER_KICK_AT", "TILT_LIMIT_DEG", "TILT_LIMIT",
     "CONSERVATIVE_SEED", "CONSERVATIVE_WORD", "DOMINANT_SEED", "GAITS",
     "preset_params", "gait_kind", "GaitRecord", "GaitFinder", "find_gait",
     "GaitTrajectory", "gait_trajectory", "Settling", "classify_settling", "settled_period",
@@ -64,13 +64,16 @@ PERTURBATION_K1: tuple[float, float] = (1000.0, 1500.0)
 PAPER_KICKS: tuple[tuple[float, float], ...] = ((0.2, -2.0), (-0.4, -4.0))
 #: touchdowns at which they are applied
 PAPER_KICK_AT: tuple[int, ...] = (20, 40)
-#: the paper's bound on the roll angle, degrees
+#: the paper's bound on the roll angle as the paper words it, degrees
 TILT_LIMIT_DEG = 15.0
-#: section state near the conservative F -> L -> S -> R gait of the edubot preset
-CONSERVATIVE_SEED = (-0.4235, 0.105, -1.366)
-CONSERVATIVE_WORD = "TD1 TD2 LO1 LO2 TD2"
-#: section state near the dominant damped gait of the edubot preset
-DOMINANT_SEED = (-0.32151403, 0.01986953, -0.77409563)
+#: the same bound in the unit of every result here, rad (0.262 rad)
+TILT_LIMIT = math.radians(TILT_LIMIT_DEG)
+#: section state and word of the conservative F -> L -> S -> R gait of the edubot preset:
+#: the first seed of ``edubot_gait`` (:data:`edubot_opt_problems.edubot.GAIT_SEEDS`)
+CONSERVATIVE_SEED = edubot.GAIT_SEEDS[("conservative", "dominant")][0].q
+CONSERVATIVE_WORD = edubot.GAIT_SEEDS[("conservative", "dominant")][0].sequence
+#: section state near the dominant damped gait of the edubot preset (the same source)
+DOMINANT_SEED = edubot.GAIT_SEEDS[("damped", "dominant")][0].q
 #: vertical touchdown rate of the paper's Fig. 5 slice, m/s
 SLICE_HD = -0.59
 GAITS = ("dominant", "suppressed")
@@ -173,7 +176,7 @@ class GaitRecord:
         mults = ", ".join(_fmt_complex(m) for m in self.multipliers)
         return (f"{self.name}: (hd, th, thd) = ({q}), multipliers {mults} "
                 f"(|max| {self.spectral_radius:.4g}, {'stable' if self.stable else 'unstable'}), "
-                f"max |th| {self.max_roll_deg:.3g} deg")
+                f"max |th| {self.max_abs_th:.3g} rad")
 
 
 def _fmt_complex(z: complex) -> str:
@@ -726,10 +729,10 @@ class RollSweep:
         return [r for r in self.records if r.found and (r.stable or not stable_only)]
 
     def curve(self, stable_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Parameter values and largest roll (degrees) of the found (stable) gaits."""
+        """Parameter values and largest roll (rad) of the found (stable) gaits."""
         recs = self.found(stable_only)
         return (np.array([r.params[self.param] for r in recs]),
-                np.array([r.max_roll_deg for r in recs]))
+                np.array([r.max_abs_th for r in recs]))
 
 
 def sweep_roll(finder: GaitFinder, params: Mapping[str, float], values: Sequence[float],
@@ -787,11 +790,11 @@ class RollTrend:
     n
         Number of gaits used.
     slope
-        Least-squares slope, degrees per unit of the parameter (``nan`` if ``n < 2``).
+        Least-squares slope, unit of the roll per unit of the parameter (``nan`` if ``n < 2``).
     monotone
-        The roll never rises by more than ``tol_deg`` from one value to the next.
+        The roll never rises by more than ``tol`` from one value to the next.
     rises
-        ``(k_a, k_b, roll_a, roll_b)`` of every rise by more than ``tol_deg``.
+        ``(k_a, k_b, roll_a, roll_b)`` of every rise by more than ``tol``.
     k_range
         Smallest and largest parameter value used.
     """
@@ -803,11 +806,15 @@ class RollTrend:
     k_range: tuple[float, float]
 
 
-def roll_trend(values: Sequence[float], roll_deg: Sequence[float],
-               tol_deg: float = 0.05) -> RollTrend:
-    """Least-squares slope and monotonicity of ``roll_deg`` against ``values``."""
+#: slack of "the roll never rises" (rad): 0.05 deg, well below Table 1's spreads (0.4-0.6 deg)
+ROLL_RISE_TOL = math.radians(0.05)
+
+
+def roll_trend(values: Sequence[float], roll: Sequence[float],
+               tol: float = ROLL_RISE_TOL) -> RollTrend:
+    """Least-squares slope and monotonicity of ``roll`` (rad) against ``values``."""
     k = np.asarray(values, float)
-    r = np.asarray(roll_deg, float)
+    r = np.asarray(roll, float)
     order = np.argsort(k)
     k, r = k[order], r[order]
     n = len(k)
@@ -815,7 +822,7 @@ def roll_trend(values: Sequence[float], roll_deg: Sequence[float],
         return RollTrend(0, math.nan, False, (), (math.nan, math.nan))
     slope = float(np.polyfit(k, r, 1)[0]) if n >= 2 and np.ptp(k) > 0 else math.nan
     rises = tuple((float(k[i]), float(k[i + 1]), float(r[i]), float(r[i + 1]))
-                  for i in range(n - 1) if r[i + 1] - r[i] > tol_deg)
+                  for i in range(n - 1) if r[i + 1] - r[i] > tol)
     return RollTrend(n, slope, not rises, rises, (float(k[0]), float(k[-1])))
 
 
@@ -1055,7 +1062,8 @@ class Claim:
     verdict
         ``'holds'``, ``'fails'`` or ``'undetermined'``.
     evidence
-        The numbers behind the verdict.
+        The numbers behind the verdict: one line, or several (``\\n``) of which
+        indented ones (two spaces) detail the line above them.
     """
 
     key: str
@@ -1095,21 +1103,22 @@ def _claim_two_gaits(gaits: Mapping[str, GaitRecord], params: Mapping[str, float
 
 
 def _claim_tilt(gaits: Mapping[str, GaitRecord], sweep: RollSweep | None) -> Claim:
-    s = f"the tilt stays under {TILT_LIMIT_DEG:g} degrees (max |th| over the gait)"
+    s = (f"the tilt stays under {TILT_LIMIT:.3g} rad (the paper: \"{TILT_LIMIT_DEG:g} degrees\"; "
+         "max |th| over the gait)")
     recs = [r for r in gaits.values() if r.found and r.stable]
     if not recs:
         return Claim("iii", s, "undetermined", "no stable gait found at the base parameters")
-    worst = max(r.max_roll_deg for r in recs)
-    ev = ", ".join(f"{r.name} {r.max_roll_deg:.4g} deg" for r in recs)
+    worst = max(r.max_abs_th for r in recs)
+    ev = ", ".join(f"{r.name} {r.max_abs_th:.4g} rad" for r in recs)
     others = [r for r in gaits.values() if r.found and not r.stable]
     if others:
         ev += " (not counted, unstable: " + ", ".join(
-            f"{r.name} {r.max_roll_deg:.4g} deg" for r in others) + ")"
+            f"{r.name} {r.max_abs_th:.4g} rad" for r in others) + ")"
     if sweep is not None and sweep.found(True):
         k, roll = sweep.curve(True)
         i = int(np.argmax(roll))
-        ev += f"; over the k1 sweep at most {roll[i]:.4g} deg (k1 = {k[i]:g})"
-    return Claim("iii", s, "holds" if worst < TILT_LIMIT_DEG else "fails", ev)
+        ev += f"; over the k1 sweep at most {roll[i]:.4g} rad (k1 = {k[i]:g})"
+    return Claim("iii", s, "holds" if worst < TILT_LIMIT else "fails", ev)
 
 
 def _claim_trend(sweep: RollSweep, k2: float) -> Claim:
@@ -1120,30 +1129,31 @@ def _claim_trend(sweep: RollSweep, k2: float) -> Claim:
         return Claim("iv", s, "undetermined",
                      f"only {tr.n} stable dominant gait(s) in the sweep ({sweep.stop_reason})")
     pts = ", ".join(f"{a:g}: {b:.3g}" for a, b in zip(k, roll, strict=True))
-    ev = (f"least-squares slope {100 * tr.slope:.3g} deg per 100 N/m over k1 = "
+    ev = (f"least-squares slope {100 * tr.slope:.3g} rad per 100 N/m over k1 = "
           f"{tr.k_range[0]:g}..{tr.k_range[1]:g} ({tr.n} stable gaits; k2 = {k2:g}; "
-          f"sweep: {sweep.stop_reason}); max roll [deg] by k1: {pts}")
+          f"sweep: {sweep.stop_reason}); max roll [rad] by k1: {pts}")
     if tr.slope >= 0:
         return Claim("iv", s, "fails", ev)
     if tr.monotone:
         return Claim("iv", s, "holds", ev)
-    rises = "; ".join(f"rises {ra:.3g} -> {rb:.3g} deg from k1 = {ka:g} to {kb:g}"
+    rises = "; ".join(f"rises {ra:.3g} -> {rb:.3g} rad from k1 = {ka:g} to {kb:g}"
                       for ka, kb, ra, rb in tr.rises)
     return Claim("iv", s, "undetermined", f"overall slope negative but not monotone ({rises}); "
                  + ev)
 
 
 def _run_text(k1: float, run: PerturbationResult) -> str:
+    """One line for the run, then one indented line per stretch (see :class:`Claim`)."""
     segs = []
     for j, sgl in enumerate(run.segments):
         where = "before the kicks" if j == 0 else f"after kick {j}"
         per = f", period {sgl.period}" if sgl.period else ""
         dist = ", ".join(f"d({n}) = {d:.3g}" for n, d in sgl.distances.items())
         lands = f", {sgl.lands_first} leg first" if sgl.lands_first else ""
-        segs.append(f"{where}: {sgl.label}{per}{lands}{' (' + dist + ')' if dist else ''}")
+        segs.append(f"  {where}: {sgl.label}{per}{lands}{' (' + dist + ')' if dist else ''}")
     fps = ", ".join(run.fixed_points) or "none found"
-    tail = f"; run {run.status}" + (f" ({run.message})" if run.status != "completed" else "")
-    return f"k1 = {k1:g} [fixed points: {fps}]: " + "; ".join(segs) + tail
+    tail = f"run {run.status}" + (f" ({run.message})" if run.status != "completed" else "")
+    return "\n".join([f"k1 = {k1:g} (fixed points: {fps}); {tail}", *segs])
 
 
 def _perturbation_parts(a: PerturbationResult, b: PerturbationResult) -> tuple[str, str]:
@@ -1187,17 +1197,18 @@ def _claim_perturbations(runs: Mapping[float, PerturbationResult],
     a, b = runs[k_rej], runs[k_sw]
     part_a, part_b = _perturbation_parts(a, b)
     verdict = _combine(part_a, part_b)
-    ev = (f"kicks at touchdowns {', '.join(map(str, a.kick_at))}: rejection at {k_rej:g}: "
-          f"{part_a}; switching at {k_sw:g}: {part_b}. " + _run_text(k_rej, a) + " | "
-          + _run_text(k_sw, b))
+    ev = "\n".join([f"kicks at touchdowns {', '.join(map(str, a.kick_at))}: rejection at "
+                    f"{k_rej:g}: {part_a}; switching at {k_sw:g}: {part_b}",
+                    _run_text(k_rej, a), _run_text(k_sw, b)])
     if shifted and k_rej in shifted and k_sw in shifted:
         sa, sb = shifted[k_rej], shifted[k_sw]
         pa, pb = _perturbation_parts(sa, sb)
         other = _combine(pa, pb)
         same = "the same verdict" if other == verdict else f"a different verdict ({other})"
-        ev += (f" || other stride phase (kicks at touchdowns {', '.join(map(str, sa.kick_at))})"
-               f" gives {same}: rejection {pa}, switching {pb}. " + _run_text(k_rej, sa)
-               + " | " + _run_text(k_sw, sb))
+        ev += "\n" + "\n".join([
+            f"other stride phase (kicks at touchdowns {', '.join(map(str, sa.kick_at))}) gives "
+            f"{same}: rejection {pa}, switching {pb}",
+            _run_text(k_rej, sa), _run_text(k_sw, sb)])
     return Claim("v", s, verdict, ev)
 
 
@@ -1209,7 +1220,7 @@ def evaluate_claims(results: PaperResults) -> list[Claim]:
     undetermined; (iii) every *stable* gait found at the base parameters under
     the limit (unstable gaits are listed, not counted: they are not observed);
     (iv) holds when the largest roll of the stable dominant gaits of the sweep
-    never rises (0.05 deg slack) and its least-squares slope is negative, fails
+    never rises (0.05 deg = 8.7e-4 rad slack) and its least-squares slope is negative, fails
     when the slope is not negative, undetermined when mixed or fewer than three
     gaits; (v) holds when every stretch after a kick at the first ``k1`` settles
     to the gait kind it started on and the stretches at the second ``k1`` include

@@ -23,9 +23,9 @@ summary says what was skipped and why.
 from __future__ import annotations
 
 import csv
+import functools
 import importlib
 import importlib.util
-import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -34,13 +34,14 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from edubot_opt_problems.edubot import edubot_model
 from matplotlib.figure import Figure
 
 from edubot_opt.core.files import write_text_atomic
 from edubot_opt.paper.analysis import (
     PAPER_KICK_AT,
     SLICE_HD,
-    TILT_LIMIT_DEG,
+    TILT_LIMIT,
     Claim,
     GaitTrajectory,
     PaperResults,
@@ -70,13 +71,27 @@ _SPRING_COLORS = {"k1": "tab:blue", "k2": "tab:red"}
 # ------------------------------------------------------------------ Table 1
 @dataclass(frozen=True)
 class Table1:
-    """Robot measurements of Table 1: middle-leg stiffness, average maximum roll."""
+    """Robot measurements of Table 1: middle-leg stiffness, average maximum roll.
+
+    ``roll_deg`` and ``plus_minus_deg`` are the published numbers (degrees);
+    :attr:`roll` and :attr:`plus_minus` give them in rad, the unit of every figure.
+    """
 
     k1: np.ndarray
     roll_deg: np.ndarray
     plus_minus_deg: np.ndarray
     n_samples: np.ndarray
     source: str
+
+    @property
+    def roll(self) -> np.ndarray:
+        """Average maximum roll, rad."""
+        return np.radians(self.roll_deg)
+
+    @property
+    def plus_minus(self) -> np.ndarray:
+        """Its spread, rad."""
+        return np.radians(self.plus_minus_deg)
 
 
 def load_table1(path: str | os.PathLike | None = None) -> Table1:
@@ -98,6 +113,20 @@ def load_table1(path: str | os.PathLike | None = None) -> Table1:
 
 
 # ------------------------------------------------------------------ helpers
+@functools.cache
+def _param_units() -> dict[str, str]:
+    """Unit of every EduBot parameter (:attr:`~edubot_opt.model.hybrid.Parameter.unit`)."""
+    units: dict[str, str] = {}
+    for variant in ("damped", "conservative"):
+        units.update({q.name: q.unit for q in edubot_model(variant).parameters})
+    return units
+
+
+def _param_label(name: str) -> str:
+    unit = _param_units().get(name, "")
+    return f"{name} [{unit}]" if unit else name
+
+
 def _axes(nrows: int, ncols: int, width: float = 6.4, height: float = 2.6, **kw):
     fig = Figure(figsize=(width, height * nrows), layout="constrained")
     axs = fig.subplots(nrows, ncols, squeeze=False, **kw)
@@ -107,6 +136,12 @@ def _axes(nrows: int, ncols: int, width: float = 6.4, height: float = 2.6, **kw)
 def _note(ax, text: str) -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.4",
             wrap=True)
+
+
+def _legend_outside(ax, **kw) -> None:
+    """Legend right of the axes, outside the data (constrained layout makes room)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+              frameon=False, **{"fontsize": 7, **kw})
 
 
 def _mark_touchdowns(ax, times) -> None:
@@ -135,10 +170,10 @@ def plot_roll_height(traj: GaitTrajectory | Sequence[GaitTrajectory],
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red"]
     for i, (tr, lab) in enumerate(zip(trajs, labels, strict=True)):
         c = colors[i % len(colors)]
-        a.plot(tr.t, np.degrees(tr.th), color=c, label=lab)
+        a.plot(tr.t, tr.th, color=c, label=lab)
         b.plot(tr.t, tr.h, color=c, label=lab)
     a.axhline(0.0, color="0.5", linewidth=0.8)
-    a.set_ylabel("roll th [deg]")
+    a.set_ylabel("roll th [rad]")
     b.set_ylabel("height h [m]")
     b.set_xlabel("time [s]")
     for ax in (a, b):
@@ -146,7 +181,9 @@ def plot_roll_height(traj: GaitTrajectory | Sequence[GaitTrajectory],
             _mark_touchdowns(ax, trajs[0].touchdown_times)
         ax.grid(True, alpha=0.3)
     if trajs:
-        a.legend(fontsize=7, loc="upper right")
+        # above the panels: the curves fill both axes from edge to edge
+        fig.legend(*a.get_legend_handles_labels(), loc="outside upper center", ncols=2,
+                   fontsize=7, frameon=False)
         strides = max(0, len(trajs[0].touchdown_times) - 1) / 2
         a.set_title(f"Model roll and height, {strides:g} strides (dotted: touchdowns)",
                     fontsize=10)
@@ -165,20 +202,20 @@ def plot_perturbations(runs: Mapping[float, PerturbationResult]) -> Figure:
     landed first, with the fixed points' touchdown roll as horizontal lines.
     """
     keys = list(runs)
-    fig, axs = _axes(max(1, len(keys)), 2, width=11.0, height=2.8)
+    fig, axs = _axes(max(1, len(keys)), 2, width=12.5, height=2.8)
     if not keys:
         _note(axs[0, 0], "no perturbation runs")
         return fig
     for row, k1 in enumerate(keys):
         run = runs[k1]
         a, b = axs[row, 0], axs[row, 1]
-        a.plot(run.t, np.degrees(run.state("th")), color="tab:blue", linewidth=0.8)
+        a.plot(run.t, run.state("th"), color="tab:blue", linewidth=0.8)
         for tk in run.perturbation_times:
             a.axvline(tk, color="k", linewidth=1.5)
         if len(run.touchdown_times) and len(run.t) and run.status != "completed":
             # a run that stopped flying rests until t_max: show it up to shortly after
             a.set_xlim(0.0, min(float(run.t[-1]), float(run.touchdown_times[-1]) + 3.0))
-        a.set_ylabel("roll th [deg]")
+        a.set_ylabel("roll th [rad]")
         a.set_xlabel("time [s]")
         stop = {"time_limit": "stopped flying", "terminal": "fell / rolled over"}.get(
             run.status, run.status)
@@ -197,17 +234,17 @@ def plot_perturbations(runs: Mapping[float, PerturbationResult]) -> Figure:
             for spring, color in _SPRING_COLORS.items():
                 sel = np.array([s == spring for s in run.touchdown_springs])
                 if sel.any():
-                    b.plot(n[sel], np.degrees(run.touchdown_chart[sel, ith]), "o", ms=3,
+                    b.plot(n[sel], run.touchdown_chart[sel, ith], "o", ms=3,
                            color=color, label=f"lands first on {spring}")
         for name, q in run.fixed_points.items():
-            b.axhline(math.degrees(q[ith]), color=_GAIT_COLORS.get(name, "0.3"), linestyle="--",
+            b.axhline(q[ith], color=_GAIT_COLORS.get(name, "0.3"), linestyle="--",
                       linewidth=0.9, label=f"{name} fixed point")
         for kk in run.kick_at:
             b.axvline(kk + 0.5, color="k", linewidth=1.5)
         b.set_xlabel("touchdown")
-        b.set_ylabel("mirrored touchdown th [deg]")
+        b.set_ylabel("mirrored touchdown th [rad]")
         b.grid(True, alpha=0.3)
-        b.legend(fontsize=7, loc="best")
+        _legend_outside(b)
     kick_at = runs[keys[0]].kick_at or PAPER_KICK_AT
     phase = "" if tuple(kick_at) == tuple(PAPER_KICK_AT) else \
         " (the paper's kicks one touchdown later: the other phase of the stride)"
@@ -234,7 +271,7 @@ def plot_roll_vs_k1(trajectories: Mapping[float, GaitTrajectory], sweep: RollSwe
     (filled: stable, hollow: unstable; one marker per event sequence), and of
     continuation branches (``BranchPoint.measures['max_abs_th']``) as lines.
     """
-    fig, axs = _axes(1, 2, width=11.0, height=3.6)
+    fig, axs = _axes(1, 2, width=12.5, height=4.2)
     a, b = axs[0, 0], axs[0, 1]
     keys = _select(list(trajectories), max_curves)
     cmap = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
@@ -243,16 +280,16 @@ def plot_roll_vs_k1(trajectories: Mapping[float, GaitTrajectory], sweep: RollSwe
         tr = trajectories[k]
         end = tr.touchdown_times[2] if len(tr.touchdown_times) > 2 else tr.t[-1]
         sel = tr.t <= end
-        a.plot(tr.t[sel], np.degrees(tr.th[sel]), color=cmap[i % len(cmap)], label=tr.label)
+        a.plot(tr.t[sel], tr.th[sel], color=cmap[i % len(cmap)], label=tr.label)
     if not keys:
         _note(a, "no gait found")
     a.axhline(0.0, color="0.5", linewidth=0.8)
     a.set_xlabel("time from touchdown [s]")
-    a.set_ylabel("roll th [deg]")
+    a.set_ylabel("roll th [rad]")
     a.set_title("Roll over one stride", fontsize=10)
     a.grid(True, alpha=0.3)
     if keys:
-        a.legend(fontsize=7)
+        _legend_outside(a)
     markers = ["o", "s", "^", "D", "v", "P"]
     seqs: list[tuple[str, ...]] = []
     for rec in sweep.found():
@@ -261,7 +298,7 @@ def plot_roll_vs_k1(trajectories: Mapping[float, GaitTrajectory], sweep: RollSwe
     for j, seq in enumerate(seqs):
         recs = [r for r in sweep.found() if r.sequence == seq]
         k = np.array([r.params[sweep.param] for r in recs])
-        roll = np.array([r.max_roll_deg for r in recs])
+        roll = np.array([r.max_abs_th for r in recs])
         st = np.array([r.stable for r in recs])
         m = markers[j % len(markers)]
         lab = " ".join(seq)
@@ -271,7 +308,7 @@ def plot_roll_vs_k1(trajectories: Mapping[float, GaitTrajectory], sweep: RollSwe
     for br in branches:
         pts = [p for p in br.points if "max_abs_th" in (p.measures or {})]
         if pts:
-            b.plot([p.param for p in pts], [math.degrees(p.measures["max_abs_th"]) for p in pts],
+            b.plot([p.param for p in pts], [p.measures["max_abs_th"] for p in pts],
                    "-", color="0.4", linewidth=1.0,
                    label="continuation" if br is branches[0] else None)
     missing = [r.params[sweep.param] for r in sweep.records if not r.found]
@@ -279,13 +316,14 @@ def plot_roll_vs_k1(trajectories: Mapping[float, GaitTrajectory], sweep: RollSwe
         b.axvline(v, color="tab:red", linewidth=0.6, linestyle=":")
     if not sweep.found():
         _note(b, "no gait found")
-    b.set_xlabel(f"{sweep.param} [N/m]")
-    b.set_ylabel("max |th| over the stride [deg]")
+    b.set_xlabel(_param_label(sweep.param))
+    b.set_ylabel("max |th| over the stride [rad]")
     b.set_title("Largest roll (filled: stable, hollow: unstable; red dotted: none found)",
                 fontsize=9)
     b.grid(True, alpha=0.3)
     if seqs:
-        b.legend(fontsize=6, loc="best")
+        b.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False,
+                 title="event sequence", title_fontsize=6)
     return fig
 
 
@@ -306,10 +344,10 @@ def plot_touchdown_state(sweep: RollSweep) -> Figure:
         ax.axhline(0.0, color="0.5", linewidth=0.8)
         ax.set_ylabel(lab)
         ax.grid(True, alpha=0.3)
-    axs[1, 0].set_xlabel(f"{sweep.param} [N/m]")
+    axs[1, 0].set_xlabel(_param_label(sweep.param))
     axs[0, 0].set_title("Dominant gait: touchdown state as k1 -> k2 (sweep)", fontsize=10)
     if recs:
-        axs[0, 0].legend(fontsize=7)
+        _legend_outside(axs[0, 0])
     return fig
 
 
@@ -322,8 +360,13 @@ def plot_leg_forces(trajectories: Sequence[GaitTrajectory]) -> Figure:
     over one stride. Right: the force under one side of the robot over three
     half-strides: front, middle and back leg striking the plate in turn (the
     first and third strikes are identical for a period-one gait).
+
+    Forces below zero are the model's, not clipped: a leg's force is
+    ``k x + B xd`` and, with the rest-length liftoff rule, the leg leaves the
+    ground at ``x = 0`` while still extending (``xd < 0``), so just before liftoff
+    the damper pulls on the ground. Each panel notes its most negative force.
     """
-    fig, axs = _axes(max(1, len(trajectories)), 2, width=11.0, height=2.8)
+    fig, axs = _axes(max(1, len(trajectories)), 2, width=12.5, height=2.9)
     if not trajectories:
         _note(axs[0, 0], "no gait")
         return fig
@@ -338,20 +381,32 @@ def plot_leg_forces(trajectories: Sequence[GaitTrajectory]) -> Figure:
         a.set_xlabel("time [s]")
         a.set_title(f"{tr.label}: per-leg forces over one stride", fontsize=9)
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7)
+        _legend_outside(a)
+        _negative_note(a, min(float(np.min(tr.middle[sel])), float(np.min(tr.front[sel]))))
+        low = 0.0
         for name, t0, t1 in tr.plate_phases[:3]:
             s = (tr.t >= t0) & (tr.t <= t1)
             b.plot(tr.t[s], tr.plate[s], color=colors[name], label=name)
             if s.any():
+                low = min(low, float(np.min(tr.plate[s])))
                 i = int(np.argmax(np.where(s, tr.plate, -np.inf)))
                 b.annotate(f"{name}\n{tr.plate[i]:.0f} N", (tr.t[i], tr.plate[i]),
                            textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
+        b.axhline(0.0, color="0.5", linewidth=0.8)
         b.set_ylabel("plate force [N]")
         b.set_xlabel("time [s]")
         b.set_title(f"{tr.label}: force plate under one side", fontsize=9)
         b.grid(True, alpha=0.3)
         b.margins(y=0.25)
+        _negative_note(b, low)
     return fig
+
+
+def _negative_note(ax, low: float) -> None:
+    """Say why a force is below zero (the damper before a rest-length liftoff)."""
+    if low < 0.0:
+        ax.text(0.01, 0.02, f"min {low:.1f} N: the damper pulls before rest-length liftoff",
+                transform=ax.transAxes, fontsize=6.5, color="0.3", ha="left", va="bottom")
 
 
 # ------------------------------------------------------------------ Table 1
@@ -369,11 +424,11 @@ def plot_table1_comparison(sweep: RollSweep, table: Table1, model_k2: float,
     ``k1``, which compares the trends only. Model points are the stable gaits
     of the sweep.
     """
-    fig, axs = _axes(1, 2, width=11.0, height=3.6)
+    fig, axs = _axes(1, 2, width=11.0, height=4.4)
     a, b = axs[0, 0], axs[0, 1]
     k, roll = sweep.curve(stable_only=True)
     xr = table.k1 / robot_k2
-    a.errorbar(xr, table.roll_deg, yerr=table.plus_minus_deg, fmt="s", color="tab:red",
+    a.errorbar(xr, table.roll, yerr=table.plus_minus, fmt="s", color="tab:red",
                capsize=3, label=f"EduBot, Table 1 (assumed k2 = {robot_k2:g} N/m)")
     if len(k):
         a.plot(k / model_k2, roll, "o-", color="tab:blue",
@@ -382,12 +437,13 @@ def plot_table1_comparison(sweep: RollSweep, table: Table1, model_k2: float,
     b.errorbar(xr, table.roll_deg / table.roll_deg[0],
                yerr=table.plus_minus_deg / table.roll_deg[0], fmt="s", color="tab:red",
                capsize=3, label="EduBot, Table 1")
-    a.axhline(TILT_LIMIT_DEG, color="0.5", linestyle=":", linewidth=0.8)
+    a.axhline(TILT_LIMIT, color="0.5", linestyle=":", linewidth=0.8,
+              label=f"the paper's tilt bound, {TILT_LIMIT:.3g} rad (15 deg)")
     for ax in (a, b):
         ax.set_xlabel("k1 / k2")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    a.set_ylabel("average maximum roll [deg]")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
+    a.set_ylabel("average maximum roll [rad]")
     b.set_ylabel("roll / roll at the smallest k1")
     a.set_title("Absolute roll", fontsize=10)
     b.set_title("Trend (normalised)", fontsize=10)
@@ -504,7 +560,11 @@ CAPTIONS = {
     "fig7_touchdown_state": "Fig. 7 (sweep): touchdown state of the dominant gait against k1",
     "fig7_bifurcation": "Fig. 7 (continuation): bifurcation diagram in k1",
     "fig8_roll_vs_k1": "Fig. 8: roll over a stride at several k1 and the largest roll",
-    "fig9_leg_forces": "Fig. 9: individual leg forces (force-plate view)",
+    "fig9_leg_forces": "Fig. 9: individual leg forces (force-plate view); the short negative "
+                       "forces before each liftoff are the model's: the leg leaves the ground "
+                       "at its rest length (zero spring force) while still extending, so the "
+                       "damper force B xd is negative there (not clipped; a unilateral liftoff, "
+                       "edubot_model(liftoff='unilateral'), would end the stance at zero force)",
     "table1_comparison": "Table 1: model trend beside the robot measurements",
 }
 
@@ -523,9 +583,19 @@ def summary_markdown(results: PaperResults, claims: Sequence[Claim],
     lines += ["Every entry below is computed from the simulations and BVP solutions of this "
               "run (`edubot_opt.paper.analysis.evaluate_claims`); nothing is typed in.", ""]
     lines += ["## Claims", "", "| # | claim | verdict | evidence |", "| --- | --- | --- | --- |"]
+    detailed = []
     for c in claims:
-        lines.append(f"| {c.key} | {_cell(c.statement)} | **{c.verdict}** | "
-                     f"{_cell(c.evidence)} |")
+        first, *rest = str(c.evidence).split("\n")
+        ev = _cell(first) + (f" (details: [claim ({c.key})](#evidence-of-claim-{c.key}))"
+                             if rest else "")
+        lines.append(f"| {c.key} | {_cell(c.statement)} | **{c.verdict}** | {ev} |")
+        if rest:
+            detailed.append((c, rest))
+    for c, rest in detailed:
+        lines += ["", f"### Evidence of claim ({c.key})", ""]
+        for line in rest:
+            indent = "  " if line.startswith("  ") else ""
+            lines.append(f"{indent}- {' '.join(line.split())}")
     lines += ["", "## Figures", ""]
     for stem, paths in files.items():
         links = " · ".join(f"[{p.suffix.lstrip('.')}]({os.path.relpath(p, out_dir)})"
@@ -533,12 +603,15 @@ def summary_markdown(results: PaperResults, claims: Sequence[Claim],
         lines.append(f"- {CAPTIONS.get(stem, stem)}: {links}")
     if not files:
         lines.append("- none written")
-    lines += ["", "## Parameters", "", "| name | value | source |", "| --- | --- | --- |"]
+    lines += ["", "## Parameters", "", "| name | value | unit | source |",
+              "| --- | --- | --- | --- |"]
+    units = _param_units()
     for name, v in results.params.items():
         src = (sources or {}).get(name, "")
         if name in ("k1", "k2"):
             src = "paper: the simulations of Figs. 5-7 (set here)"
-        lines.append(f"| {name} | {v:.6g} | {_cell(src)} |")
+        unit = units.get(name, "") or "1"  # a unitless ratio (gamma)
+        lines.append(f"| {name} | {v:.6g} | {unit} | {_cell(src)} |")
     all_notes = list(results.notes) + list(notes)
     for k1, run in results.perturbations.items():
         all_notes += [f"perturbations at k1 = {k1:g}: {n}" for n in run.notes]
