@@ -390,8 +390,9 @@ def test_summary_tables_have_units_and_readable_evidence(tmp_path):
     assert "(details: [claim (v)](#evidence-of-claim-v))" in row and len(row) < 600
     sec = text.split("### Evidence of claim (v)")[1].split("\n## ")[0]
     items = [line for line in sec.splitlines() if line.lstrip().startswith("- ")]
-    assert any(line.startswith("- k1 = 1000") for line in items)
-    assert any(line.startswith("  - before the kicks: dominant") for line in items)
+    assert items[0].startswith("- kicks at touchdowns 20, 40: rejection holds")
+    assert any(line.startswith("  - k1 = 1000") for line in items)
+    assert any(line.startswith("    - before the kicks: dominant") for line in items)
     # claim (iii) in rad, with the paper's wording quoted
     assert "0.262 rad (the paper: \"15 degrees\"" in claims[2].statement
     assert "deg" not in claims[2].evidence and "deg" not in claims[3].evidence

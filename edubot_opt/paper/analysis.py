@@ -1062,8 +1062,8 @@ class Claim:
     verdict
         ``'holds'``, ``'fails'`` or ``'undetermined'``.
     evidence
-        The numbers behind the verdict: one line, or several (``\\n``) of which
-        indented ones (two spaces) detail the line above them.
+        The numbers behind the verdict: one line, or several (``\\n``); a line
+        indented by two more spaces than the one above it details that line.
     """
 
     key: str
@@ -1156,6 +1156,10 @@ def _run_text(k1: float, run: PerturbationResult) -> str:
     return "\n".join([f"k1 = {k1:g} (fixed points: {fps}); {tail}", *segs])
 
 
+def _indent(text: str) -> str:
+    return "\n".join("  " + line for line in text.split("\n"))
+
+
 def _perturbation_parts(a: PerturbationResult, b: PerturbationResult) -> tuple[str, str]:
     """Verdicts of the rejection run ``a`` and the switching run ``b``.
 
@@ -1197,18 +1201,21 @@ def _claim_perturbations(runs: Mapping[float, PerturbationResult],
     a, b = runs[k_rej], runs[k_sw]
     part_a, part_b = _perturbation_parts(a, b)
     verdict = _combine(part_a, part_b)
-    ev = "\n".join([f"kicks at touchdowns {', '.join(map(str, a.kick_at))}: rejection at "
-                    f"{k_rej:g}: {part_a}; switching at {k_sw:g}: {part_b}",
-                    _run_text(k_rej, a), _run_text(k_sw, b)])
+    kicks = ", ".join(map(str, a.kick_at))
+    head = f"kicks at touchdowns {kicks}: rejection at {k_rej:g}: {part_a}; switching at " \
+        f"{k_sw:g}: {part_b}"
+    runs = [f"kicks at touchdowns {kicks}: rejection {part_a}, switching {part_b}",
+            _indent(_run_text(k_rej, a)), _indent(_run_text(k_sw, b))]
     if shifted and k_rej in shifted and k_sw in shifted:
         sa, sb = shifted[k_rej], shifted[k_sw]
         pa, pb = _perturbation_parts(sa, sb)
         other = _combine(pa, pb)
         same = "the same verdict" if other == verdict else f"a different verdict ({other})"
-        ev += "\n" + "\n".join([
-            f"other stride phase (kicks at touchdowns {', '.join(map(str, sa.kick_at))}) gives "
-            f"{same}: rejection {pa}, switching {pb}",
-            _run_text(k_rej, sa), _run_text(k_sw, sb)])
+        skicks = ", ".join(map(str, sa.kick_at))
+        head += f"; the other stride phase (kicks at touchdowns {skicks}) gives {same}"
+        runs += [f"kicks at touchdowns {skicks} (the other stride phase): rejection {pa}, "
+                 f"switching {pb}", _indent(_run_text(k_rej, sa)), _indent(_run_text(k_sw, sb))]
+    ev = "\n".join([head, *runs])
     return Claim("v", s, verdict, ev)
 
 

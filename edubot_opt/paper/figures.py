@@ -594,8 +594,8 @@ def summary_markdown(results: PaperResults, claims: Sequence[Claim],
     for c, rest in detailed:
         lines += ["", f"### Evidence of claim ({c.key})", ""]
         for line in rest:
-            indent = "  " if line.startswith("  ") else ""
-            lines.append(f"{indent}- {' '.join(line.split())}")
+            depth = (len(line) - len(line.lstrip(" "))) // 2
+            lines.append(f"{'  ' * depth}- {' '.join(line.split())}")
     lines += ["", "## Figures", ""]
     for stem, paths in files.items():
         links = " · ".join(f"[{p.suffix.lstrip('.')}]({os.path.relpath(p, out_dir)})"

@@ -381,7 +381,7 @@ def plot_vector_field(
         color = f"C{(k + 3) % 10}"
         where = ""
         if vf.kind == "slice" and abs(mk.q[0] - vf.value) > 1e-6:
-            where = (f"; projection, {z}* = {_fmt(mk.q[0], zunit)} "
+            where = (f"\nprojection, {z}* = {_fmt(mk.q[0], zunit)} "
                      f"(off this slice {z} = {_fmt(vf.value, zunit)})")
         ax.plot(mk.q[-1], mk.q[-2], "o", ms=10, mew=2, color=color,
                 mfc=color if stable else "none", ls="none",
@@ -396,7 +396,7 @@ def plot_vector_field(
                  "plane": "section"}[vf.kind]
         title = f"{vf.model}: return map on the {where}"
     if "scaled" not in title:
-        title = f"{title}; arrows scaled by {st}"
+        title = f"{title}\narrows scaled by {st}"
     ax.set_title(title, fontsize=9)
     if ax.get_legend_handles_labels()[0]:
         # below the axes: the mesh fills the whole frame, so any corner hides arrows
