@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -372,18 +372,19 @@ records = [GaitRecord("dominant", {**params, "k1": p.param}, True, "stable branc
 sweep = RollSweep("k1", records, "stable branch points, one per 25 N/m")
 table = load_table1()
 show(plot_table1_comparison(sweep, table, k2), "table1_comparison")
-k, roll = sweep.curve()
-print("robot (Table 1):", ", ".join(f"k1 = {a:g}: {r:.1f} +- {e:.1f} deg"
-                                   for a, r, e in zip(table.k1, table.roll_deg,
-                                                      table.plus_minus_deg, strict=True)))
-print(f"robot: roll falls by {100 * (1 - table.roll_deg[-1] / table.roll_deg[0]):.0f} % from "
+k, roll = sweep.curve()  # rad
+print("robot (Table 1):", ", ".join(f"k1 = {a:g}: {r:.4f} +- {e:.4f} rad ({rd:.1f} +- {ed:.1f} deg)"
+                                   for a, r, e, rd, ed in zip(table.k1, table.roll,
+                                                              table.plus_minus, table.roll_deg,
+                                                              table.plus_minus_deg, strict=True)))
+print(f"robot: roll falls by {100 * (1 - table.roll[-1] / table.roll[0]):.0f} % from "
       f"k1/k2 = {table.k1[0] / 600:.2f} to {table.k1[-1] / 600:.2f} (assumed k2 = 600 N/m)")
 print(f"model: stable gaits landing first on the soft leg for k1/k2 = {k.min() / k2:.3f} .. "
-      f"{k.max() / k2:.3f}; largest roll {roll.min():.2f} .. {roll.max():.2f} deg")
+      f"{k.max() / k2:.3f}; largest roll {roll.min():.4f} .. {roll.max():.4f} rad")
 trend = roll_trend(k, roll)
-rises = "; ".join(f"{ra:.2f} -> {rb:.2f} deg from k1 = {ka:.0f} to {kb:.0f}"
+rises = "; ".join(f"{ra:.4f} -> {rb:.4f} rad from k1 = {ka:.0f} to {kb:.0f}"
                   for ka, kb, ra, rb in trend.rises[:3])
-print(f"model: least-squares slope {100 * trend.slope:.3f} deg per 100 N/m, monotone: "
+print(f"model: least-squares slope {100 * trend.slope:.2e} rad per 100 N/m, monotone: "
       f"{trend.monotone}" + (f" (rises: {rises}{' ...' if len(trend.rises) > 3 else ''})"
                              if rises else ""))
 print("paper: roll decreases as k1 -> k2 ->",

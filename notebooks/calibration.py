@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -279,6 +279,7 @@ def claims_at(point):
         LAST[point] = res
     claims = {c.key: c for c in evaluate_claims(res)}
     k, roll = res.sweep.curve(True)
+    roll = np.degrees(roll)  # the scan's columns are in degrees (data/calibration_scan.csv)
     kinds = {k1: run.kinds for k1, run in res.perturbations.items()}
     kinds2 = {k1: run.kinds for k1, run in res.perturbations_shifted.items()}
     return {"B1": B1, "gamma": gamma, **{f"claim_{n}": c.verdict for n, c in claims.items()},
