@@ -363,7 +363,7 @@ def plot_vector_field(
     U, V = scale * (vf.X_next[ok] - X), scale * (vf.Y_next[ok] - Y)
     z = vf.z_name
     if z is not None:
-        C, clabel = vf.Z_next[ok], f"{vf.label(z)} of the image"
+        C, clabel = vf.Z_next[ok], f"image {vf.label(z)}"
     else:
         C, clabel = np.hypot(vf.X_next[ok] - X, vf.Y_next[ok] - Y), "arrow length (unscaled)"
     if ok.any():
