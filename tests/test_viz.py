@@ -42,10 +42,9 @@ def test_branch_axes_take_names_and_units_from_the_rebuilt_model(rimless_branch)
 
 
 def test_a_branch_without_any_model_record_gets_no_units(rimless_branch):
-    import copy
+    from dataclasses import replace
 
-    bare = copy.copy(rimless_branch)
-    bare.__dict__.pop("_persistence_context", None)
+    bare = replace(rimless_branch, stored={})
     fig = plot_bifurcation(bare)
     assert fig.axes[0].get_ylabel() == "section x1" and fig.axes[1].get_xlabel() == "gamma"
 

@@ -172,6 +172,8 @@ class Branch:
 
     ``status`` is a :class:`BranchStatus` (strings are converted on assignment),
     ``message`` says why in words, ``success`` whether the end is a regular one.
+    ``stored`` is the model record and solver settings of a branch read from a
+    file (:func:`edubot_opt.io.persistence.load_branch`); empty for a computed one.
     """
 
     model: str
@@ -185,6 +187,7 @@ class Branch:
     target: float | None = None
     energy: float | None = None
     transcription: dict = field(default_factory=dict)
+    stored: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __setattr__(self, name: str, value) -> None:
         # callers (the CLI, resumed files) set the status by its string value

@@ -77,7 +77,6 @@ SCHEMA_VERSION = 1
 #: largest accepted difference between a re-solved resume point and the stored one
 RESUME_TOL = 1e-9
 
-_CONTEXT_ATTR = "_persistence_context"
 
 
 
@@ -168,7 +167,7 @@ def _point_doc(p: BranchPoint) -> dict:
 def _context(branch: Branch, system: HybridSystem | None) -> dict:
     """Model description and solver settings of ``branch`` (from its solutions if any)."""
     sol = next((p.solution for p in reversed(branch.points) if p.solution is not None), None)
-    stored = getattr(branch, _CONTEXT_ATTR, None) or {}
+    stored = branch.stored
     if system is None and sol is not None:
         system = sol.system
     if system is not None:
@@ -482,7 +481,7 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
     # validate the stored solver settings now rather than at resume time
     r.options(payload, "transcription_options", w, TranscriptionOptions, optional=True)
     r.options(payload, "solve_options", w, SolveOptions, optional=True)
-    setattr(branch, _CONTEXT_ATTR, context)
+    branch.stored = context
     return branch
 
 

@@ -46,11 +46,6 @@ SPECIAL_MARKERS: dict[str, tuple[str, str, str]] = {
     "sequence_change": ("X", "SC", "sequence change"),
 }
 
-#: attribute under which :func:`edubot_opt.io.persistence.load_branch` keeps the stored
-#: model record (``name``, ``info``, ``state_names``, ...) of a loaded branch
-_STORED_CONTEXT = "_persistence_context"
-
-
 @dataclass(frozen=True)
 class _ModelView:
     """What the plots need of a branch's model: state names and units, parameter units."""
@@ -89,7 +84,7 @@ def _model_view(branch, system: HybridSystem | None = None) -> _ModelView:
                 break
     if system is not None:
         return _view_of_system(system)
-    record = (getattr(branch, _STORED_CONTEXT, None) or {}).get("model")
+    record = (getattr(branch, "stored", None) or {}).get("model")
     if isinstance(record, Mapping):
         try:
             return _view_of_system(model_from_info(record.get("info", {}), name=branch.model))
