@@ -118,7 +118,7 @@ for name, mode in cons.modes.items():
 #
 # With `sin th = th`, `cos th = 1` each regime is linear, `zdot = A z + b`.
 # The paper's eq. 14 has sign errors in row 2 and drops the `1/M`, `1/J`
-# factors in `b`; MODEL_NOTES gives the form derived from eq. 7. We read `A`
+# factors in `b`; `docs/model.md` gives the form derived from eq. 7. We read `A`
 # and `b` off the toolkit's small-angle model (CasADi Jacobian of the right-hand
 # side) and compare them with the corrected formula and with the printed one.
 
@@ -212,7 +212,7 @@ for k, e in enumerate(res.section_events[:8]):
 # %%
 E = res.outputs["E"]
 drift = float(np.max(np.abs(E - E[0])))
-print(f"E0 = {E[0]:.12g} J (the default energy of MODEL_NOTES: {default_energy(params):.12g} J)")
+print(f"E0 = {E[0]:.12g} J (the default energy of docs/model.md: {default_energy(params):.12g} J)")
 print(f"largest energy drift over {res.t[-1]:.2f} s and {len(res.events)} events: {drift:.2e} J "
       f"(relative {drift / E[0]:.1e})")
 assert drift / E[0] < 1e-8

@@ -17,7 +17,7 @@
 # # Calibrating `edubot-paper`: a preset for the paper's claims, searched with the toolkit
 #
 # The paper gives `k1 = 1000`, `k2 = 2000` N/m and nothing else. The starting
-# preset `edubot` (MODEL_NOTES values: `B1 = B2 = 8`, `gamma = 1.5`) fails claim
+# preset `edubot` (the starting values of `docs/model.md`: `B1 = B2 = 8`, `gamma = 1.5`) fails claim
 # (ii): its suppressed (stiff-leg-first) gait exists but is unstable. This
 # notebook looks for physically plausible values for which the claims hold,
 # using only the toolkit: the BVP solver (which finds unstable gaits too),
@@ -121,7 +121,7 @@ for w in (0.06, 0.10):
         print(f"w = {w:.2f}: {s.message}")
 
 # %% [markdown]
-# So the body values stay at the MODEL_NOTES values (a 3.3 kg, 16 cm wide
+# So the body values stay at the `edubot` values (a 3.3 kg, 16 cm wide
 # hexapod) and the levers are the dampers and the energy-addition factor
 # `gamma`. The stiff "leg" of the model is the front and back legs together,
 # two legs like the middle one: it has twice the stiffness (`k2 = 2 k1`) and,
@@ -462,7 +462,7 @@ print(f"notebook time {time.perf_counter() - T0:.0f} s")
 # * (ii) needs `B2 = 2 B1` and a narrow `gamma`: with `B2 = 2 B1` both gaits
 #   are stable in a band of `gamma` from 0.01 wide (`B1 = 6`) to 0.18 wide
 #   (`B1 = 15`) that drifts up by about 0.075 per N s/m of `B1` (`B1 = 8`:
-#   1.50-1.58). The MODEL_NOTES values (`B2 = B1`) give an unstable
+#   1.50-1.58). The `edubot` values (`B2 = B1`) give an unstable
 #   suppressed gait.
 # * (iii) holds at all 42 points (largest roll of the two gaits 5.8-11.1 deg).
 # * (iv) holds at 22 of the 42 points: the largest roll of the stable dominant
@@ -484,7 +484,7 @@ print(f"notebook time {time.perf_counter() - T0:.0f} s")
 #   leaves it there and the second sends it to a period-two orbit landing
 #   soft leg first (the dominant kind).
 #
-# So `edubot-paper` (MODEL_NOTES values with `B2 = 2 B1`, `gamma = 1.56`)
+# So `edubot-paper` (the `edubot` values with `B2 = 2 B1`, `gamma = 1.56`)
 # satisfies all five claims, but (v) sits on a knife edge: 0.02 in `gamma`
 # from the band's edges and alone among the scanned points. The model's
 # equations were not changed; a reader should take (v) as "possible in this

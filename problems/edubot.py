@@ -1,4 +1,4 @@
-"""EduBot roll model (Burden 2006, corrected as in MODEL_NOTES).
+"""EduBot roll model (Burden 2006, corrected as in docs/model.md).
 
 A rigid rod of mass ``M`` and inertia ``J`` on two vertical massless leg springs
 at lateral offsets ``-w`` (leg 1) and ``+w`` (leg 2). State ``(h, hd, th, thd)``.
@@ -214,16 +214,16 @@ def edubot_model(
 
 # --------------------------------------------------------------------- presets
 _SOURCES = {
-    "M": "assumed: MODEL_NOTES starting value (EduBot's mass is not published)",
+    "M": "assumed: starting value (EduBot's mass is not published; docs/model.md)",
     "J": "assumed: M w^2 / 3, the paper's 'mass distributed evenly' (uniform rod of width 2w)",
-    "w": "assumed: MODEL_NOTES starting value",
-    "l0": "assumed: MODEL_NOTES starting value",
+    "w": "assumed: starting value (docs/model.md)",
+    "l0": "assumed: starting value (docs/model.md)",
     "g": "standard gravity",
     "k1": "paper: k1 = 1000 N/m (Figs. 5-7)",
     "k2": "paper: k2 = 2000 N/m (Figs. 5-7)",
-    "B1": "assumed: MODEL_NOTES starting value",
-    "B2": "assumed: MODEL_NOTES starting value",
-    "gamma": "assumed: MODEL_NOTES starting value",
+    "B1": "assumed: starting value (docs/model.md)",
+    "B2": "assumed: starting value (docs/model.md)",
+    "gamma": "assumed: starting value (docs/model.md)",
 }
 
 EDUBOT = register_preset(
@@ -233,7 +233,7 @@ EDUBOT = register_preset(
          "k2": 2000.0, "B1": 8.0, "B2": 8.0, "gamma": 1.5},
         _SOURCES,
         derived={"J": lambda v: v["M"] * v["w"] ** 2 / 3},
-        description="MODEL_NOTES starting values (k1, k2 from the paper, the rest assumed)",
+        description="starting values of docs/model.md (k1, k2 from the paper, the rest assumed)",
     )
 )
 
@@ -255,7 +255,7 @@ def static_equilibrium(params) -> np.ndarray:
 
 
 def default_energy(params) -> float:
-    """``E0 = M g l0 + M 0.59^2 / 2`` of MODEL_NOTES (level touchdown at 0.59 m/s)."""
+    """``E0 = M g l0 + M 0.59^2 / 2`` of docs/model.md (level touchdown at 0.59 m/s)."""
     v = dict(params)
     return v["M"] * v["g"] * v["l0"] + v["M"] * 0.59**2 / 2
 

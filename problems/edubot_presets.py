@@ -1,13 +1,13 @@
 """Calibrated EduBot preset ``edubot-paper`` (search documented in ``notebooks/calibration.py``).
 
 The paper gives only ``k1 = 1000``, ``k2 = 2000`` N/m; the starting preset ``edubot``
-(MODEL_NOTES values) fails claim (ii): its suppressed gait is unstable.
-``edubot-paper`` keeps every MODEL_NOTES value but two:
+(the starting values of ``docs/model.md``) fails claim (ii): its suppressed gait is unstable.
+``edubot-paper`` keeps every value of ``edubot`` but two:
 
 * ``B2 = 2 B1``: the stiff "leg" is the front and back legs together, two legs
   like the middle one, so it has twice the damping as it has twice the
-  stiffness (``k2 = 2 k1``); ``B1 = 8`` N s/m as in MODEL_NOTES;
-* ``gamma = 1.56`` (MODEL_NOTES: 1.5).
+  stiffness (``k2 = 2 k1``); ``B1 = 8`` N s/m as in ``edubot``;
+* ``gamma = 1.56`` (``edubot``: 1.5).
 
 The search (``data/calibration_scan.csv``): with ``B2 = 2 B1``, a stable dominant
 and a stable suppressed gait coexist at ``k1 = 1000`` only in a band of ``gamma``
@@ -48,19 +48,19 @@ _VALUES = {
 }
 
 _SOURCES = {
-    "M": "assumed: MODEL_NOTES starting value, kept; with J = M w^2/3 the model is invariant "
+    "M": "assumed: edubot starting value, kept; with J = M w^2/3 the model is invariant "
          f"under (M, w, l0) -> a (M, w, l0), B -> sqrt(a) B, so M is no calibration lever {_CAL}",
     "J": "assumed: M w^2 / 3, the paper's 'mass distributed evenly' (uniform rod of width 2w)",
-    "w": "assumed: MODEL_NOTES starting value, kept; w alone rescales the roll angle "
+    "w": "assumed: edubot starting value, kept; w alone rescales the roll angle "
          f"(th ~ 1/w) and barely changes the multipliers {_CAL}",
-    "l0": f"assumed: MODEL_NOTES starting value, kept; l0 only moves the ground {_CAL}",
+    "l0": f"assumed: edubot starting value, kept; l0 only moves the ground {_CAL}",
     "g": "standard gravity",
     "k1": "paper: k1 = 1000 N/m (Figs. 5-7)",
     "k2": "paper: k2 = 2000 N/m (Figs. 5-7)",
-    "B1": "assumed: MODEL_NOTES starting value, kept (per-leg damping ratio "
+    "B1": "assumed: edubot starting value, kept (per-leg damping ratio "
           "B1 / (2 sqrt(k1 M)) = 0.070)",
     "B2": "assumed: B2 = 2 B1, the front and back legs are two legs like the middle one (as "
-          f"k2 = 2 k1); with B2 = B1 (MODEL_NOTES) the suppressed gait is unstable {_CAL}",
+          f"k2 = 2 k1); with B2 = B1 (edubot) the suppressed gait is unstable {_CAL}",
     "gamma": "calibrated: the point of the scanned (B1, gamma) band (B2 = 2 B1) where a stable "
              "dominant and a stable suppressed gait coexist at k1 = 1000 and the paper's "
              f"claims (i)-(v) hold; band at B1 = 8: 1.50-1.58 {_CAL}",
@@ -73,6 +73,6 @@ EDUBOT_PAPER = register_preset(
         _SOURCES,
         derived={"J": lambda v: v["M"] * v["w"] ** 2 / 3},
         description="calibrated to the paper's claims: k1, k2 from the paper, B1 = 8 and the "
-                    "body as MODEL_NOTES, B2 = 2 B1, gamma = 1.56 calibrated",
+                    "body as edubot, B2 = 2 B1, gamma = 1.56 calibrated",
     )
 )

@@ -24,7 +24,7 @@ put ``x = 0`` (the BVP solves for its value on the orbit).
 
 The model is conservative: the output ``E = M (xd^2 + yd^2)/2 + M g y +
 k (l0 - r)^2/2`` (the spring term only in stance; eq. 2 with the spring
-constant of the erratum in ``MODEL_NOTES.md``) is constant, so gaits come in
+constant of the erratum in ``docs/model.md``) is constant, so gaits come in
 families indexed by energy: pose them with ``solve_gait(..., energy=E)``. The
 multipliers are then ``1`` (energy) and one non-trivial multiplier.
 

@@ -139,7 +139,7 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("model and parameters")
     g.add_argument(
         "--preset", default="edubot", metavar="NAME",
-        help="parameter preset (default: edubot; MODEL_NOTES values, k1 and k2 from the paper)",
+        help="parameter preset (default: edubot, the values of docs/model.md)",
     )
     g.add_argument(
         "--set", dest="overrides", action="append", default=[], type=_set_item,
@@ -1409,7 +1409,7 @@ def add_figures_parser(sub) -> None:
     fp.add_argument("--quick", action="store_true", help="coarser grids, no continuation")
     fp.add_argument("--preset", default="edubot-paper", metavar="NAME",
                     help="parameter preset (default: edubot-paper, calibrated to the paper's "
-                    "claims; edubot: the MODEL_NOTES values); k1 = 1000, k2 = 2000 on top")
+                    "claims; edubot: the values of docs/model.md); k1 = 1000, k2 = 2000 on top")
     fp.add_argument("--json", action="store_true",
                     help="print one JSON object (files, claims) instead of text")
     fp.set_defaults(handler=cmd_figures)

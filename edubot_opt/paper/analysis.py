@@ -102,7 +102,7 @@ def gait_kind(system: HybridSystem, sequence: Sequence[str]) -> str:
 
     The first event of a gait fires in the section's pre-event mode (assignment
     ``A``); its transition's ``spring`` info says which spring lands first. With
-    ``k1 < k2`` (the paper) that is the soft leg, as in MODEL_NOTES and
+    ``k1 < k2`` (the paper) that is the soft leg, as in ``docs/model.md`` and
     ``edubot_gait``.
     """
     sec = system.require_section()

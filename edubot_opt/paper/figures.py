@@ -570,7 +570,7 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
         Coarser sweep, fewer seeds, no continuation (for CI).
     preset
         Parameter preset name (default ``edubot-paper``, calibrated to the paper's
-        claims; ``edubot``: the MODEL_NOTES values); ``k1 = 1000``, ``k2 = 2000``
+        claims; ``edubot``: the starting values of ``docs/model.md``); ``k1 = 1000``, ``k2 = 2000``
         N/m are set on top.
     results
         Precomputed :func:`~edubot_opt.paper.analysis.compute_results` output (skips the analysis).
