@@ -24,7 +24,12 @@ if [[ $# -ge 1 ]]; then
     wheel="$(cd "$(dirname "$1")" && pwd)/$(basename "$1")"
 else
     echo "== wheel: build"
-    "$python" -m pip wheel --no-deps --quiet "$repo" -w "$work/dist"
+    # from a copy without build/ and *.egg-info: setuptools would put stale modules
+    # left in build/lib into the wheel
+    mkdir "$work/src"
+    tar -C "$repo" --exclude=./.git --exclude=./build --exclude=./dist --exclude='*.egg-info' \
+        --exclude='.venv*' --exclude=__pycache__ -cf - . | tar -C "$work/src" -xf -
+    "$python" -m pip wheel --no-deps --quiet "$work/src" -w "$work/dist"
     wheel="$(ls "$work"/dist/edubot_opt-*.whl)"
 fi
 [[ -f "$wheel" ]] || fail "no wheel at $wheel"
