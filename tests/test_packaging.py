@@ -131,3 +131,37 @@ def test_wheel_smoke_script(wheel):
                           text=True)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "smoke test passed" in proc.stdout
+
+
+def test_wheel_version_is_the_package_version(wheel):
+    import edubot_opt
+
+    with zipfile.ZipFile(wheel) as zf:
+        meta = next(zf.read(n).decode() for n in zf.namelist()
+                    if n.endswith(".dist-info/METADATA"))
+    assert f"\nVersion: {edubot_opt.__version__}\n" in meta
+    assert wheel.name.startswith(f"edubot_opt-{edubot_opt.__version__}-")
+
+
+def test_import_is_cheap_and_public_names_resolve():
+    """``import edubot_opt`` loads neither matplotlib nor the solver stack; the lazy
+    names (PEP 562) all resolve, to the objects of their defining modules."""
+    code = (
+        "import sys, importlib, edubot_opt as e\n"
+        "heavy = [m for m in ('matplotlib', 'edubot_opt.orbit.solve', 'edubot_opt.study.sweep',"
+        " 'edubot_opt.io.report', 'edubot_opt_problems') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "for name, mod in e._LAZY.items():\n"
+        "    assert getattr(e, name) is getattr(importlib.import_module(mod), name), name\n"
+        "assert set(e._LAZY) <= set(e.__all__) and set(e._LAZY) <= set(dir(e))\n"
+        "try:\n"
+        "    e.no_such_name\n"
+        "except AttributeError as exc:\n"
+        "    assert 'no_such_name' in str(exc)\n"
+        "else:\n"
+        "    raise AssertionError('no AttributeError')\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
