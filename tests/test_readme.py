@@ -78,3 +78,48 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     for part in install_test.split(" && "):
         assert part in ci, f".ci/run does not run the README's {part!r}"
+
+
+# ------------------------------------------------------------------ docs/model.md
+MODEL_DOC = ROOT / "docs" / "model.md"
+
+
+def _preset_table(preset: str) -> dict[str, tuple[str, str]]:
+    """``name -> (value cell, unit cell)`` of the table after "Preset `<preset>`"."""
+    text = MODEL_DOC.read_text(encoding="utf-8")
+    start = text.index(f"Preset `{preset}` (")
+    rows = {}
+    for line in text[start:].splitlines()[1:]:
+        if rows and not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`") and cells[0] != "parameter":
+            rows[cells[0].strip("`")] = (cells[1], cells[2])
+    return rows
+
+
+@pytest.mark.parametrize("preset", ["edubot", "edubot-paper"])
+def test_model_doc_parameter_tables_match_the_presets(preset):
+    """Every parameter of the preset is documented with the preset's value and unit."""
+    from edubot_opt_problems.edubot import edubot_model
+
+    from edubot_opt import get_preset
+
+    values = get_preset(preset).resolve()
+    units = {p.name: p.unit or "-" for p in edubot_model("damped").parameters}
+    table = _preset_table(preset)
+    assert set(table) == set(values), (sorted(table), sorted(values))
+    for name, (value, unit) in table.items():
+        number = float(value.rsplit("=", 1)[-1])  # "`M w^2 / 3` = 0.00704" -> 0.00704
+        assert number == pytest.approx(values[name], rel=1e-3), (name, value, values[name])
+        assert unit == units[name], (name, unit, units[name])
+
+
+def test_model_doc_static_equilibrium_and_energy_numbers():
+    """The numbers quoted in docs/model.md are the toolkit's."""
+    from edubot_opt_problems.edubot import EDUBOT, default_energy, static_equilibrium
+
+    text = MODEL_DOC.read_text(encoding="utf-8")
+    h0, _, th0, _ = static_equilibrium(EDUBOT.resolve())
+    assert f"`h0 = {h0:.6f}` m and `th0 = {th0:.6f}` rad" in text
+    assert f"{default_energy(EDUBOT.resolve()):.4f} J for the presets below" in text
