@@ -60,7 +60,7 @@ _T_IMPORTED = time.perf_counter()
 Q_SEED = np.array([-0.32, 0.02, -0.77])
 #: the fixed point, to the digits the issue quotes (sanity check only)
 Q_APPROX = np.array([-0.32151403, 0.01986953, -0.77409563])
-#: MODEL_NOTES starting values (the edubot preset); the baseline uses these, not the preset
+#: the edubot preset's starting values (docs/model.md); the baseline uses these, not the preset
 PARAMS = {"M": 3.3, "J": 3.3 * 0.08**2 / 3, "w": 0.08, "l0": 0.10, "g": 9.81, "k1": 1000.0,
           "k2": 2000.0, "B1": 8.0, "B2": 8.0, "gamma": 1.5}
 

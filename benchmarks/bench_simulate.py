@@ -7,7 +7,7 @@ The baseline is what a user would write without the toolkit: a hand-written
 maximum compression, tripods swapping in flight), one ``solve_ivp`` call (DOP853)
 per regime with terminal, directed events, at the same tolerances
 (`benchmarks/plain_edubot.py`). Both start
-from the mirrored fixed point of MODEL_NOTES' edubot preset and must agree on the
+from the mirrored fixed point of the edubot preset (docs/model.md) and must agree on the
 next touchdown state; the script prints both times (best of N after a warm-up)
 and the ratio baseline / ours (> 1 means edubot_opt is faster).
 """

@@ -264,7 +264,7 @@ def regime(kappa, damping):
 
     ``kappa = (K1, K2)``, ``damping = (C1, C2)``: stiffness and damping on legs 1
     and 2 (0 for a leg in the air). With C = 0 and both legs down this is exactly
-    MODEL_NOTES' eq. 14; dropping a leg gives eq. 15 / 16. Dampers add
+    the corrected eq. 14 of docs/model.md; dropping a leg gives eq. 15 / 16. Dampers add
     ``F1 + F2 += -(C1 + C2) hd + w (C1 - C2) thd`` and
     ``F2 - F1 += (C1 - C2) hd - w (C1 + C2) thd``.
     """
