@@ -74,14 +74,17 @@ def test_rimless_wheel_branch_is_the_closed_form_at_every_point(param, to):
     start = RW[param]
     # the branch goes monotonically from the start to the target (no fold in either)
     assert mu[0] == start and np.all(np.diff(mu) * np.sign(to - start) > 0)
-    assert mu[-1] == pytest.approx(to, abs=1e-15) and len(mu) >= 10  # pinned on it
+    # pinned on it: the pin row (mu - to) / scale = 0 is an IPOPT constraint held to tol = 1e-12,
+    # scale = |mu0| < 1 here (measured: exactly on it)
+    assert mu[-1] == pytest.approx(to, abs=1e-12) and len(mu) >= 10
     for pt in br.points:
         p = {**RW, param: pt.param}
         assert pt.sequence == ("collision", "collision")
         assert_admissible(pt)
-        # chart = pre-collision rate; z0 lies on the collision guard th = gamma + alpha.
+        # chart = pre-collision rate; z0 lies on the collision guard th = gamma + alpha
+        # through two BVP rows (closing x_end = z0, guard at x_end), each held to 1e-12.
         # Measured errors: rate 4e-12 (gamma), 1e-13 (alpha); multiplier 9.5e-13
-        assert pt.z0[0] == pytest.approx(p["gamma"] + p["alpha"], abs=1e-12)
+        assert pt.z0[0] == pytest.approx(p["gamma"] + p["alpha"], abs=2e-12)
         assert abs(pt.q0[0] - fixed_point_pre(p)) <= 1e-9
         assert len(pt.multipliers) == 1 and pt.multipliers[0].imag == 0
         assert abs(pt.multipliers[0].real - rimless_multiplier(p)) <= 1e-9
@@ -93,7 +96,8 @@ def test_rimless_wheel_natural_parameter_branch_is_the_closed_form():
     br = continue_gait(rimless_start(), "gamma", to=0.2,
                        options=ContinuationOptions(method="natural"))
     assert br.status == "completed", br.message
-    # natural steps clip the last step onto the target
+    # natural steps clip the last step onto the target: mu is an NLP parameter, so only the
+    # IEEE rounding of (mu + (to - mu)) / scale * scale remains (a few ulp)
     assert br.points[-1].param == pytest.approx(0.2, abs=1e-15)
     for pt in br.points:
         p = {**RW, "gamma": pt.param}
@@ -106,7 +110,8 @@ def test_arclength_places_the_last_point_on_the_target():
     # the docstring's promise; the unpinned corrector ended at alpha = 0.29989 for to = 0.3
     br = continue_gait(rimless_start(), "alpha", to=0.3)
     assert br.status == "completed"
-    assert br.points[-1].param == pytest.approx(0.3, abs=1e-15)
+    # the pin row is an IPOPT constraint held to tol = 1e-12 (scale |mu0| < 1)
+    assert br.points[-1].param == pytest.approx(0.3, abs=1e-12)
     assert br.special_points[-1].type == "end" and br.special_points[-1].param == br.values[-1]
 
 
@@ -119,6 +124,7 @@ def test_rimless_wheel_branch_stays_accurate_up_to_the_end_of_passing_the_vertic
         return post**2 / 2 - g_l * (1 - math.cos(a - gamma))
 
     alpha_c = scipy.optimize.brentq(passing, 0.39, 0.6, xtol=1e-15)
+    # closed forms to rounding, root to xtol; the constant is printed to 12 digits (5e-13)
     assert alpha_c == pytest.approx(0.412357856847, abs=1e-11)
     br = continue_gait(rimless_start(), "alpha", to=0.5)
     # the schedule ends before the wheel stops passing the vertical, not before T ~ 3.4 s
@@ -175,6 +181,7 @@ def test_ball_branch_points_are_the_closed_form(ball):
         # polynomial flight: the RK flow is exact to rounding; measured <= 4e-13 in the chart
         # and <= 1.1e-12 in the Jacobian (largest next to the fold: phi* ~ sqrt(A - A_f))
         np.testing.assert_allclose(pt.q0, period_one_orbit(q, b), rtol=0, atol=1e-9)
+        # the phase phi' = omega closes the period: |dT| <= (2 / omega) x residual 1e-12
         assert pt.period == pytest.approx(2 * math.pi / p["omega"], abs=1e-12)
         J = period_one_jacobian(q, b)
         np.testing.assert_allclose(pt.solution.floquet().jacobian, J, rtol=0, atol=1e-9)
@@ -195,7 +202,9 @@ def test_ball_fold_is_located_at_the_closed_form(ball):
     assert abs(sp.point.q0[0]) < 1e-6
     crit = min(sp.point.multipliers, key=lambda z: abs(z - 1))
     assert abs(crit - 1) < 1e-6
-    assert np.prod(sp.point.multipliers).real == pytest.approx(p["e"] ** 2, abs=1e-12)
+    # det J = e^2 of the point's Jacobian, which (BVP residual 1e-12 amplified by the
+    # conditioning near the fold) is only as accurate as the 1e-9 checked at every point
+    assert np.prod(sp.point.multipliers).real == pytest.approx(p["e"] ** 2, abs=1e-9)
     # the saddle loses its unstable multiplier at the fold
     assert sp.info["unstable_before"] == 1 and sp.info["unstable_after"] == 0
     # the neighbouring branch points: the tangent's A-component turns at the fold
@@ -287,6 +296,7 @@ def test_edubot_sequence_change_is_detected_and_continued(edubot_branch):
     seqs = [pt.sequence for pt in br.points]
     assert seqs[0] == OLD and seqs[-1] == NEW and OLD != NEW
     assert sum(s != t for s, t in zip(seqs, seqs[1:], strict=False)) == 1
+    # pinned on the target by a constraint held to 1e-12 in k1 / scale (scale = k1_0 = 1000)
     assert br.values[-1] == pytest.approx(950.0, abs=1e-9) and np.all(np.diff(br.values) < 0)
 
 
@@ -295,10 +305,16 @@ def test_edubot_sequence_change_is_where_both_legs_land_at_once(edubot_branch):
     sp = next(s for s in br.special_points if s.type == "sequence_change")
     pt = sp.point
     assert pt.sequence == OLD
-    # located where segment 0 (TD1 -> TD2) has shrunk to min_duration = 1e-9 s
-    # (measured 1e-9 - 7e-17)
+    # located where segment 0 (TD1 -> TD2) has shrunk to min_duration = 1e-9 s. The locator
+    # stops once the ends of a bracket of the sign change of durations[0] - t_min are
+    # locate_tol apart in k1 and returns one end, so the duration is off by at most
+    # |d durations[0] / dk1| * locate_tol (slope 2.5e-4 s: 2.5e-12 s), plus 1e-12 for the
+    # corrector's residual tolerance on the solved duration (measured -7e-17 and +1.9e-12)
     t_min = br.points[0].solution.solver.options.min_duration
-    assert pt.durations[0] == pytest.approx(t_min, abs=1e-12)
+    last = [p for p in br.points if p.sequence == OLD][-1]
+    slope = abs((last.durations[0] - pt.durations[0]) / (last.param - sp.param))
+    assert pt.durations[0] == pytest.approx(
+        t_min, abs=slope * ContinuationOptions().locate_tol + 1e-12)
     h, hd, th, thd = pt.z0
     # both legs at once: the leg-length gap 2 w sin th closes at |hd + w cos th thd| = 0.40 m/s,
     # so th = 0.40 * 1e-9 / (2 w) = 2.5e-9 at the located point (measured 2.5073e-9); the
@@ -307,11 +323,14 @@ def test_edubot_sequence_change_is_where_both_legs_land_at_once(edubot_branch):
     th_gap = -(hd + P["w"] * math.cos(th) * thd) * t_min / (2 * P["w"] * math.cos(th))
     assert th == pytest.approx(th_gap, abs=1e-10)
     # independent check: the simulator's mirrored return map at the located k1 has its
-    # fixed point there, with TD1 and TD2 1e-9 s apart (measured: 2.7e-13, 1.0001e-9 s)
+    # fixed point there, with TD1 and TD2 1e-9 s apart (measured: 2.7e-13 and 1.6e-14,
+    # 1.0001e-9 s). hybr stops on its step, not its residual: the map at rtol 1e-12 is
+    # defined to ~1e-12, so the residual it reaches is only bounded by ~10x that
     rm = ReturnMap(sysm, {**P, "k1": sp.param}, options=HI)
     ref = scipy.optimize.root(lambda q: rm(q) - q, pt.q0, method="hybr",
                               options={"xtol": 1e-12})
-    assert np.max(np.abs(ref.fun)) < 1e-12
+    assert np.max(np.abs(ref.fun)) < 1e-11
+    # (residual 1e-11 + map and BVP errors ~1e-12) / (1 - |lambda| ~ 0.2): < 1e-10
     np.testing.assert_allclose(ref.x, pt.q0, rtol=0, atol=1e-10)
     r = rm.evaluate(ref.x)
     assert r.events == list(OLD)
