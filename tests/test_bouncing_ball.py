@@ -58,13 +58,15 @@ def test_closed_forms_by_hand():
         for branch in (1, -1):
             phi, v = period_one_orbit(p, branch)
             # the ball leaves with u = -e v + (1 + e) A omega cos(phi) and after exactly T is
-            # back at the table height A sin(phi + 2 pi), arriving with velocity v
+            # back at the table height A sin(phi + 2 pi), arriving with velocity v (closed
+            # forms: rounding of terms up to g T^2 / 2 = 4.9, a few ulp = ~3e-15)
             u = -e * v + (1 + e) * A * omega * math.cos(phi)
             assert A * math.sin(phi) + u * T - g * T**2 / 2 == pytest.approx(
                 A * math.sin(phi + 2 * math.pi), abs=1e-14)
             assert u - g * T == pytest.approx(v, abs=1e-14)
             J = period_one_jacobian(p, branch)
-            # the general implicit-time Jacobian reduces to the fixed-point one at tau = T
+            # the general implicit-time Jacobian reduces to the fixed-point one at tau = T;
+            # closed forms and 2x2 eigenvalues of entries <= ~5: rounding, ~1e-15
             np.testing.assert_allclose(impact_jacobian(p, phi, v, T), J, rtol=0, atol=1e-13)
             assert np.linalg.det(J) == pytest.approx(e**2, abs=1e-13)
             m = period_one_multipliers(p, branch)
@@ -73,7 +75,9 @@ def test_closed_forms_by_hand():
     # the fold: cos(phi*) = 1, a multiplier +1; the period doubling: a multiplier -1
     A_f, A_pd = fold_amplitude(P), pd_amplitude(P)
     assert period_one_orbit({**P, "A": A_f})[0] == 0.0
-    assert period_one_multipliers({**P, "A": A_f})[0] == pytest.approx(1.0, abs=1e-15)
+    # np.roots: eigenvalues of the companion matrix, backward stable; the root 1 moves by
+    # ~eps |coefficients| / |p'(1)| = eps 2.5 / 0.75 times LAPACK's small constant
+    assert period_one_multipliers({**P, "A": A_f})[0] == pytest.approx(1.0, abs=1e-14)
     assert A_pd == pytest.approx(pd_amplitude(P, method="brentq"), rel=1e-14)
     assert period_one_multipliers({**P, "A": A_pd})[0] == pytest.approx(-1.0, abs=1e-13)
     # hand values for the preset (g = 9.81, omega = 2 pi, e = 1/2)
@@ -91,7 +95,8 @@ def test_simulated_return_map_has_the_closed_form_fixed_point_and_jacobian(A, br
     r = rm.evaluate(q)
     assert r.success, r.message
     assert r.events == ["impact", "impact"]  # one impact per table period
-    # map error at rtol 1e-13 over one period: measured <= 1.6e-14
+    # map error at rtol 1e-13 over one period (polynomial flight: DOP853 exact to rounding,
+    # the impact by brentq to 4 eps in t): measured <= 1.6e-14
     np.testing.assert_allclose(r.q, q, rtol=0, atol=1e-12)
     assert r.time == pytest.approx(2 * math.pi / p["omega"], abs=1e-12)
     # central differences at h = 1e-5: truncation h^2 |P'''| / 6 ~ 1e-10, rounding
@@ -119,9 +124,12 @@ def test_bvp_orbit_and_multipliers_are_closed_form(branch):
                      transcription=TranscriptionOptions(closing="symmetry"))
     assert sol.success, sol.message
     assert sol.sequence == ("impact", "impact")
-    # flight is a polynomial: the order-8 RK flow is exact to rounding (measured 9e-15)
-    np.testing.assert_allclose(sol.q0, q, rtol=0, atol=1e-12)
+    # flight is a polynomial: the order-8 RK flow is exact, so the error is the BVP residual
+    # (<= 1e-12) through the inverse BVP Jacobian: ||G^-1|| <= 4.6 on the chart rows, 2 / omega
+    # on the period (measured 9e-15 and 9e-16: IPOPT happened to stop near rounding)
+    np.testing.assert_allclose(sol.q0, q, rtol=0, atol=5e-12)
     assert sol.period == pytest.approx(1.0, abs=1e-12)
-    # saltation products of an exact flow: rounding only (measured 1.2e-14)
+    # saltation products of an exact flow at that orbit: |dJ/dw G^-1| x 1e-12 = 9.4e-12
+    # (measured 1.2e-14)
     np.testing.assert_allclose(sol.floquet().jacobian, period_one_jacobian(p, branch),
-                               rtol=0, atol=1e-12)
+                               rtol=0, atol=1e-11)
