@@ -68,13 +68,18 @@ def test_damped_gait_is_the_fixed_point_of_the_simulated_return_map(damped):
     ref = scipy.optimize.root(lambda q: rm(q) - q, Q_DAMPED, method="hybr",
                               options={"xtol": 1e-14})
     assert ref.success, ref.message
-    assert np.max(np.abs(ref.fun)) < 1e-13
+    # hybr stops on its step, not its residual: the map at rtol 1e-12 is defined to ~1e-12,
+    # so 10x that bounds the residual it can reach (measured 3.9e-15; was < 1e-13)
+    assert np.max(np.abs(ref.fun)) < 1e-11
     # the simulator is accurate to ~1e-12 at rtol 1e-12 and the BVP to its error
     # estimate; the stable map (|lambda| < 0.8) does not amplify them: measured 5.6e-12
     np.testing.assert_allclose(sol.q0, ref.x, rtol=0, atol=1e-8)
     # z0 is on the touchdown section l0 = h - w sin|th| with th > 0 (dominant: soft leg first)
+    # through the last guard and the closing S x_end = z0, rows held to 1e-12: the gap is
+    # <= 1e-12 (guard) + 1e-12 (h) + w 1e-12 (th) (measured 0)
     h, hd, th, thd = sol.z0
-    assert th > 0 and P["l0"] - (h - P["w"] * math.sin(th)) == pytest.approx(0, abs=1e-14)
+    assert th > 0 and P["l0"] - (h - P["w"] * math.sin(th)) == pytest.approx(
+        0, abs=(2 + P["w"]) * 1e-12)
     # period and event times agree with the simulated half-stride from the reference point
     r = rm.evaluate(ref.x)
     assert r.events == list(DOMINANT)
@@ -102,12 +107,14 @@ def test_conservative_gait_exists_at_the_default_energy(conservative):
     assert sol.error_estimate <= 1e-9
     # the gait reported in the brief, to its 8 printed digits (found value differs <= 3e-8)
     np.testing.assert_allclose(sol.q0, [-0.42350133, 0.10516732, -1.36589942], atol=5e-8)
-    # unfolding parameter vanishes on a periodic orbit of the conservative flow (1.5e-16)
+    # unfolding parameter vanishes on a periodic orbit of the conservative flow (1.5e-16); it
+    # absorbs the RK energy drift (step control: <= 1e-12) over int |grad E|^2 dt >> 1
     assert abs(sol.unfolding) < 1e-12
     # the energy at touchdown, by hand (flight: no spring energy), is the target E0
     h, hd, th, thd = sol.z0
     e_hand = P["M"] * hd**2 / 2 + P["J"] * thd**2 / 2 + P["M"] * P["g"] * h
-    assert e_hand == pytest.approx(e0, rel=1e-13)  # measured 4e-16 J of 3.81 J
+    # E(z0) = E0 is a BVP row held to 1e-12 (3e-13 relative); measured 4e-16 J of 3.81 J
+    assert e_hand == pytest.approx(e0, rel=1e-12)
     assert e0 == pytest.approx(P["M"] * P["g"] * P["l0"] + P["M"] * 0.59**2 / 2, rel=1e-15)
 
 
@@ -155,7 +162,8 @@ def test_rimless_wheel_bvp_fixed_point_is_closed_form(p):
     assert sol.residual <= 1e-12 and sol.error_estimate <= 1e-9
     # closed form omega* / cos(2 alpha) (pre-collision rate); measured error 2e-13
     assert sol.q0[0] == pytest.approx(fixed_point_pre(p), abs=1e-9)
-    assert sol.z0[0] == pytest.approx(p["gamma"] + p["alpha"], abs=1e-12)
+    # on the guard through the closing x_end = z0 and the guard at x_end, each held to 1e-12
+    assert sol.z0[0] == pytest.approx(p["gamma"] + p["alpha"], abs=2e-12)
     # stance time from energy conservation: dt = dth / thd(th), thd^2/2 + (g/l) cos th const.
     gl, a, gam = p["g"] / p["l"], p["alpha"], p["gamma"]
     w_post = fixed_point_post(p)
@@ -216,7 +224,8 @@ def test_kicked_spiral_bvp_fixed_point_is_closed_form(sigma, omega, d):
     # closed forms; measured errors <= 2.6e-13 (fixed point), 6.1e-14 (period)
     assert sol.q0[0] == pytest.approx(rho, abs=1e-9)
     assert sol.period == pytest.approx(2 * math.pi / omega, abs=1e-9)
-    assert sol.z0[0] == pytest.approx(0, abs=1e-12)
+    # on the guard x1 = 0 through the closing and the last guard, each held to 1e-12
+    assert sol.z0[0] == pytest.approx(0, abs=2e-12)
     # multiplier exp(2 pi sigma / omega) of eq. 35, by saltation and by the IFT
     fl = sol.floquet()
     assert len(fl.multipliers) == 1
@@ -240,8 +249,11 @@ def test_spiral_at_sigma_zero_with_rho_fixed_by_unfolding():
                      sequence=["theta0", "theta0"], energy=0.7, energy_output="rho",
                      transcription=PERIODIC)
     assert sol.success, sol.message
-    np.testing.assert_allclose(sol.z0, [0.0, 0.7], rtol=0, atol=1e-12)
+    # x1 = 0 through the closing and the last guard, rho = 0.7 through the energy row, each
+    # held to 1e-12
+    np.testing.assert_allclose(sol.z0, [0.0, 0.7], rtol=0, atol=2e-12)
     assert sol.period == pytest.approx(2 * math.pi / omega, abs=1e-9)
+    # lam absorbs the RK drift of rho (step control: <= 1e-12) over int |grad rho|^2 dt = T
     assert abs(sol.unfolding) < 1e-12
     # one revolution of the rotation is the identity: the section map has the
     # multiplier exp(2 pi 0 / omega) = 1 and the monodromy is I (eigenvalues {1, 1})
