@@ -155,8 +155,10 @@ def test_slip_bvp_gait_matches_reference(slip_gait):
     # measured |dy| = 4e-13, |d lambda| = 5e-11
     assert abs(sol.q0[0] - y_ref) < 1e-8
     assert abs(sol.q0[1] - apex_speed(p, y_ref, E)) < 1e-8
-    assert sol.z0[3] == 0.0 or abs(sol.z0[3]) < 1e-12  # apex: yd = 0
+    # apex: yd = 0 through the closing and the last guard, each held to 1e-12
+    assert sol.z0[3] == 0.0 or abs(sol.z0[3]) < 2e-12
     fl = sol.floquet()
+    # the one multiplier is the eigenvalue of a real 1x1 map: imaginary part exactly 0
     assert len(fl.multipliers) == 1 and abs(fl.multipliers[0].imag) < 1e-12
     assert abs(fl.multipliers[0].real - lam_ref) < 1e-6
     assert fl.stable  # Seyfarth et al.: 68 deg is in the self-stable band at 5 m/s
@@ -198,7 +200,8 @@ def test_slip_touchdown_section_same_gait(slip_gait):
     assert sol.success, sol.message
     assert sol.sequence == ("touchdown", "liftoff", "touchdown")
     assert np.max(np.abs(sol.q0 - [xd, yd])) < 1e-8
-    assert sol.z0[1] == pytest.approx(p["l0"] * math.cos(p["alpha"]), abs=1e-14)
+    # on the touchdown guard through the closing and the last guard, each held to 1e-12
+    assert sol.z0[1] == pytest.approx(p["l0"] * math.cos(p["alpha"]), abs=2e-12)
     # multipliers do not depend on the section; the stance time neither
     assert abs(sol.floquet().multipliers[0] - lam_ref) < 1e-6
     assert sol.durations[0] == pytest.approx(apex_sol.durations[1], rel=1e-10)
@@ -248,8 +251,9 @@ def walker_reference():
     gamma = GARCIA_1998["gamma"]
     u0 = np.array(GARCIA_1998["state"][:2])
     fp = root(lambda u: walker_reference_step(gamma, u) - u, u0 + 1e-3, tol=1e-15)
-    # (hybr reports "xtol too small" once it stalls at rounding level; judge the residual)
-    assert np.max(np.abs(walker_reference_step(gamma, fp.x) - fp.x)) < 1e-13
+    # (hybr reports "xtol too small" once it stalls at rounding level; judge the residual,
+    # which the map integrated at rtol 1e-13 defines only to ~1e-13 |u|: 10x that)
+    assert np.max(np.abs(walker_reference_step(gamma, fp.x) - fp.x)) < 1e-12
     # plain central differences are off by 2e-6 in the multipliers at h = 1e-4 (the map's
     # third derivatives are large); Richardson: h = 1e-4 is within 2.4e-9 of h = 3e-5 and
     # 1e-5, which agree to 2e-10
@@ -276,7 +280,9 @@ def test_walker_model_and_preset():
         with pytest.raises(ParameterError):
             m.param_vector({"gamma": bad})
     assert model_from_info(m.info, m.name) is m
-    # the published post-heelstrike state lies on the impact manifold (ph = 2 th, ...)
+    # the published post-heelstrike state lies on the impact manifold (ph = 2 th, ...); the
+    # published phd differs from c (1 - c) thd by 9.5e-16 (its digits, not this machine's
+    # rounding, which adds ~1e-17)
     th, thd, ph, phd = GARCIA_1998["state"]
     np.testing.assert_allclose(post_impact(*pre_impact_chart(th, thd)), GARCIA_1998["state"],
                                rtol=0, atol=2e-15)
@@ -318,6 +324,7 @@ def test_walker_stability_range(walker_gait):
         fl = sol.floquet()
         assert fl.stable is stable
         if not stable:
+            # real eigenvalues of a real 2x2 matrix come back from LAPACK with imag exactly 0
             assert fl.multipliers[0].real < -1 and abs(fl.multipliers[0].imag) < 1e-12
 
 
