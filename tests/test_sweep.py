@@ -69,6 +69,8 @@ def assert_same(a, b, skip=TIMING):
             continue
         x, y = np.asarray(a[k].values), np.asarray(b[k].values)
         if x.dtype.kind == "f":
+            # bit for bit: stored values, or the same solves from the same seeds in one process
+            # or another on this machine (the same operations, not another code path)
             assert np.array_equal(x, y, equal_nan=True), k
         else:
             assert np.array_equal(x, y), k
@@ -102,8 +104,9 @@ def test_rimless_wheel_sweep_is_the_closed_form_at_every_point(rw_full):
                 assert abs(float(pt.q0[0]) - fixed_point_pre(p)) <= 1e-9
                 assert float(pt.multiplier_re[0]) == pytest.approx(rimless_multiplier(p),
                                                                    abs=1e-9)
-                assert float(pt.multiplier_im[0]) == 0.0
-                assert float(pt.z0[0]) == pytest.approx(p["alpha"] + p["gamma"], abs=1e-12)
+                assert float(pt.multiplier_im[0]) == 0.0  # eigenvalue of a real 1x1 map
+                # on the guard through the closing and the last guard (BVP rows, 1e-12 each)
+                assert float(pt.z0[0]) == pytest.approx(p["alpha"] + p["gamma"], abs=2e-12)
                 assert bool(pt.stable) and bool(pt.admissible)
                 assert float(pt.spectral_radius) == pytest.approx(rimless_multiplier(p),
                                                                   abs=1e-9)
