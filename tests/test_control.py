@@ -80,6 +80,7 @@ def test_control_model_is_the_plain_model_with_scaled_springs():
             for kind in ("rhs", "outputs", "guards"):
                 a = np.asarray(ctl.function(kind, mode)(x, pc))
                 b = np.asarray(plain.function(kind, mode)(x, pp))
+                # the same expressions with k1 u1 for 1.3 k1: a few ulp of entries <= ~100
                 np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
 
 
@@ -97,9 +98,11 @@ def test_parameter_factor_errors():
 def test_A_is_the_floquet_jacobian_and_the_gait_is_unstable(gait):
     _, sol, lin = gait
     fl = sol.floquet()
-    # measured 3.3e-13 (saltation) and 0 (IFT: the same linear algebra)
+    # measured 3.3e-13 (saltation) and 0 (IFT). The IFT here and in floquet.ift_jacobian
+    # are two code paths (other CasADi functions, right-hand sides and products), so they
+    # agree to rounding amplified by cond(G_v) = 5e5 of the solve: eps cond = 1.1e-10
     assert np.max(np.abs(lin.A - fl.jacobian)) <= 1e-9 * np.max(np.abs(lin.A))
-    assert np.max(np.abs(lin.A - ift_jacobian(sol))) <= 1e-12 * np.max(np.abs(lin.A))
+    assert np.max(np.abs(lin.A - ift_jacobian(sol))) <= 2e-10 * np.max(np.abs(lin.A))
     np.testing.assert_allclose(lin.q_star, [-0.42350134, 0.10516731, -1.36589942], atol=5e-8)
     mults = lin.open_loop_multipliers
     np.testing.assert_allclose(mults, fl.multipliers, rtol=0, atol=1e-9)
@@ -118,6 +121,7 @@ def test_B_matches_finite_differences_of_the_simulator(gait):
     # stiffness factors held over a stance conserve the energy: grad E . B = 0
     # (measured 2e-15 relative)
     assert lin.energy_leak < 1e-10
+    # exact: linearize computes B_reduced as this very product
     np.testing.assert_allclose(lin.B_reduced, lin.basis.T @ lin.B, rtol=0, atol=0)
 
 
@@ -141,14 +145,16 @@ def test_lqr_closed_loop_multipliers_inside_the_unit_circle(gait, lqr):
     rest = np.delete(cl_all, int(np.argmin(np.abs(cl_all - 1))))
     np.testing.assert_allclose(np.sort(np.abs(rest)), np.sort(np.abs(lqr.closed_loop_multipliers)),
                                atol=1e-9)
-    # the gain does not act on the energy direction
+    # the gain does not act on the energy direction (K = K_r V^T with V^T grad E = 0 to
+    # rounding: ~eps |K| |grad E| = 1e-14)
     np.testing.assert_allclose(lqr.K @ lin.energy_gradient, 0, atol=1e-12)
 
 
 def test_closed_loop_converges_where_open_loop_diverges(gait, lqr):
     _, _, lin = gait
     q0 = unstable_start(lin)
-    assert abs(lin.energy_at(q0) - lin.energy_value) < 1e-13  # on the energy level
+    # on the energy level: perturb() runs Newton until |E - E*| <= 1e-15 max(1, E*)
+    assert abs(lin.energy_at(q0) - lin.energy_value) < 1e-13
     ol = closed_loop_simulation(lin, None, q0, returns=40)
     cl = closed_loop_simulation(lin, lqr, q0, returns=25, tol=1e-9)
     # open loop: the distance grows by |l1| = 1.337 per return until it leaves (measured:
