@@ -56,7 +56,7 @@ def test_static_equilibrium_is_rest_point(k1, k2):
     pc = {**{k: P[k] for k in cons.parameter_names}, "k1": k1, "k2": k2}
     pd = {**P, "k1": k1, "k2": k2, "gamma": 1.0}
     z0 = static_equilibrium(pc)
-    # eq. 8 by hand
+    # eq. 8 by hand (static_equilibrium is the closed form too: rounding, a few ulp)
     M, g, w, l0 = P["M"], P["g"], P["w"], P["l0"]
     assert z0[0] == pytest.approx(l0 - g * M / 4 * (1 / k1 + 1 / k2), rel=1e-15)
     assert np.sin(z0[2]) == pytest.approx(g * M / (4 * w) * (1 / k1 - 1 / k2), abs=1e-15)
@@ -122,7 +122,7 @@ def test_small_angle_regimes_are_linear_flows(regime):
     res = simulate(sysm, z0, mode, p, options=SimOptions(rtol=1e-12, atol=1e-14, t_max=horizon))
     assert res.status is SimStatus.TIME_LIMIT, res.message
     assert res.events == [] and res.final_mode == mode
-    assert res.t[-1] == pytest.approx(horizon, rel=1e-15)
+    assert res.t[-1] == pytest.approx(horizon, rel=1e-15)  # the integrator ends on t_max
     A, b = regime_matrices(regime, p)
     aug = np.zeros((5, 5))
     aug[:4, :4], aug[:4, 4] = A, b
@@ -145,6 +145,7 @@ def test_event_states_lie_on_their_guards():
         kinds[kind] += 1
         x1, x2, xd1, xd2 = compressions(ev.state_before, P)
         x, xd = (x1, xd1) if leg == 1 else (x2, xd2)
+        # events by brentq on the dense output to 4 eps in t: on the guard to rounding
         if kind in ("TD", "LO"):
             assert abs(x) < 1e-12, (ev.name, ev.time, x)
             assert (xd > 0) if kind == "TD" else (xd < 0)
@@ -178,6 +179,7 @@ def test_damped_preset_settles_to_period_one_gait(gait):
     assert steps[-1] < 1e-6 * steps[0]
     # the iterates approach the fixed point: |q_n - q*| <= step / (1 - 0.8)
     assert np.max(np.abs(qs[-1] - q_fp)) < 5 * steps[-1] + 1e-12
+    # hybr's residual is bounded by the map's own accuracy at rtol 1e-12 (~1e-12), 10x
     assert np.max(np.abs(rm(q_fp) - q_fp)) < 1e-11
     np.testing.assert_allclose(q_fp, Q_GAIT, atol=5e-8)
     r = rm.evaluate(q_fp)

@@ -61,6 +61,7 @@ def test_fd_multiplier(case):
     h = 1e-4
     lam = (rm([q_star + h])[0] - rm([q_star - h])[0]) / (2 * h)
     assert abs(lam - rimless_multiplier(p)) < 1e-8  # measured 3e-10 / 6e-11
+    # the same difference: jacobian_fd steps (h / q*) max(1, q*), exactly h for q* > 1
     assert rm.jacobian_fd([q_star], step=h / q_star)[0, 0] == pytest.approx(lam, abs=1e-12)
 
 
@@ -72,6 +73,7 @@ def test_event_log_post_collision_state(case):
     assert [e.name for e in evs] == ["collision"] * 4  # the starting one plus 3
     for e in evs:
         assert e.section
+        # events by brentq on the dense output to 4 eps in t: on the guard to rounding
         assert e.state_before[0] == pytest.approx(p["gamma"] + p["alpha"], abs=1e-12)
         assert e.state_after[0] == pytest.approx(p["gamma"] - p["alpha"], abs=1e-12)
         assert e.state_after[1] == pytest.approx(fixed_point_post(p), rel=1e-11)

@@ -26,6 +26,7 @@ def test_return_map_is_eq35(sigma, omega):
         assert r.time == pytest.approx(2 * math.pi / omega, rel=1e-10)
         # the starting section event plus exactly one crossing: no double firing
         assert r.events == ["theta0", "theta0"]
+        # the section event by brentq to 4 eps in t: x1 = 0 to rounding
         assert abs(r.x[0]) < 1e-12 and r.x[1] > 0
 
 
