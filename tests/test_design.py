@@ -67,10 +67,13 @@ def test_schur_cohn_conditions_are_the_spectral_radius_test():
             A = rng.normal(size=(n, n)) * rng.uniform(0.1, 1.5)
             rho = rng.uniform(0.2, 1.5)
             c = characteristic_polynomial(A)
+            # np.poly goes through eigenvalues (backward stable): coefficients to ~eps |A|^k,
+            # covered by the default rtol 1e-7 plus atol 1e-12 for the near-zero ones
             np.testing.assert_allclose(c[::-1], np.poly(A), atol=1e-12)
             inside = max(abs(np.linalg.eigvals(A))) < rho
             assert (min(schur_cohn_conditions(c, rho)) > 0) == inside
-    # a root on the circle makes a condition vanish
+    # a root on the circle makes a condition vanish (to the rounding of products of entries
+    # <= 1: ~1e-17; deflation: products of the roots, exact to rounding)
     c = characteristic_polynomial(np.diag([0.8, 0.3, -0.5]))
     assert min(schur_cohn_conditions(c, 0.8)) == pytest.approx(0.0, abs=1e-15)
     np.testing.assert_allclose(deflate_one(characteristic_polynomial(np.diag([1.0, 0.5, -0.3]))),

@@ -70,6 +70,7 @@ def test_damped_multipliers_are_eigenvalues_of_the_fd_jacobian(damped):
     assert np.max(np.abs(fl.jacobian - J_fd)) <= 1e-6 * np.max(np.abs(J_fd))
     # a stable gait, a complex pair and a real multiplier (sorted by decreasing modulus)
     assert fl.stable and fl.spectral_radius == pytest.approx(np.max(np.abs(ref)), abs=1e-7)
+    # sorted by -abs(m): the differences are <= 0 exactly (1e-15: slack only)
     assert np.all(np.diff(np.abs(fl.multipliers)) <= 1e-15)
 
 
@@ -104,6 +105,7 @@ def test_full_stride_multipliers(damped):
     sysm, sol, _, q_ref = damped
     fl = sol.floquet()
     assert fl.mirrored
+    # floquet() squares the same multipliers: equal to rounding of the sort only
     np.testing.assert_allclose(match(fl.full_stride, fl.multipliers**2), fl.full_stride,
                                rtol=1e-14, atol=0)
     # independent: the unmirrored two-crossing map (a full stride returns to the same side)

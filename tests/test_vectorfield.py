@@ -110,7 +110,8 @@ def test_arrow_at_the_conservative_bvp_fixed_point_is_below_solver_tolerance(con
     vf = vector_field(sysm, P, energy=e0, n=3, batch=bm,
                       th_range=(gait.q0[1] - 1e-3, gait.q0[1] + 1e-3),
                       thd_range=(gait.q0[2] - 1e-2, gait.q0[2] + 1e-2))
-    # the start hd of the centre comes from the energy and matches the gait's
+    # the start hd of the centre comes from the energy and matches the gait's: E(z0) = E0 is
+    # a BVP row held to 1e-12, so hd differs by <= 1e-12 / |dE/dhd| = 1e-12 / (M |hd|) = 7e-13
     assert vf.HD[1, 1] == pytest.approx(gait.q0[0], abs=1e-12)
     assert vf.length[1, 1] <= ARROW_TOL  # measured 6.7e-13
     # the energy level: every start state has energy E0 (hd < 0)
@@ -191,6 +192,8 @@ def test_batch_map_on_other_models_matches_closed_forms():
     sigma, omega = -0.1, 1.0
     bm = BatchReturnMap(spiral_model(), {"sigma": sigma, "omega": omega}, h=0.05, t_max=8.0)
     r = bm.evaluate(np.array([[0.5], [2.0]]))
+    # order-8 fixed steps of h omega = 0.05: truncation ~1e-16 per step over 126 steps, the
+    # event by Newton on the step to rounding (measured 1.5e-14 and 0 relative)
     np.testing.assert_allclose(r.q.ravel(), spiral_multiplier(sigma, omega) * np.array([0.5, 2]),
                                rtol=1e-12)
     np.testing.assert_allclose(r.time, 2 * math.pi / omega, rtol=1e-12)
