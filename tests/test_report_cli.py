@@ -21,6 +21,9 @@ from edubot_opt.cli.main import EXIT_OK, EXIT_STOPPED
 from edubot_opt.core.errors import GaitError
 from edubot_opt.io.report import confirm_by_simulation, stability_report
 
+# 8-digit constants: not all are the rounding of the converged values (th of Q_CONSERVATIVE
+# is 7e-9 off the BVP's 0.1051673270), so they are checked to 1e-8 (2e-8 as arrays); the
+# BVP values are accurate to ~1e-11 on any machine, well inside that.
 #: damped edubot preset, dominant gait (A frame, just before touchdown)
 Q_DAMPED = (-0.32151403, 0.01986953, -0.77409563)
 RHO_DAMPED = 0.79641178
