@@ -233,6 +233,8 @@ def test_compiled_map_equals_the_virtual_machine(damped, tmp_path, monkeypatch):
     Q = random_states(gait.q0, 50, seed=3)
     a, b = bm.evaluate(Q), bc.evaluate(Q)
     assert np.array_equal(a.ok, b.ok)
+    # the same expression graph in the same IEEE operations (cc -O2 on x86-64 emits no fused
+    # multiply-adds): measured 0; a compiler that contracts a*b+c changes the last bits only
     assert np.max(np.abs(a.q - b.q)) <= 1e-13
     # a second build loads the cached library without compiling
     again = BatchReturnMap(sysm, P, compile=True)
