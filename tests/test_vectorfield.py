@@ -234,7 +234,8 @@ def test_compiled_map_equals_the_virtual_machine(damped, tmp_path, monkeypatch):
     a, b = bm.evaluate(Q), bc.evaluate(Q)
     assert np.array_equal(a.ok, b.ok)
     # the same expression graph in the same IEEE operations (cc -O2 on x86-64 emits no fused
-    # multiply-adds): measured 0; a compiler that contracts a*b+c changes the last bits only
+    # multiply-adds): measured 0. Where cc contracts a*b+c (aarch64) the two differ by
+    # rounding accumulated over the ~100 steps of a return
     assert np.max(np.abs(a.q - b.q)) <= 1e-13
     # a second build loads the cached library without compiling
     again = BatchReturnMap(sysm, P, compile=True)
