@@ -93,7 +93,9 @@ def test_minimum_roll_design_satisfies_its_constraints(start):
     assert res.success, res.message
     assert res.verification.passed
     sol = independent_check(start, res)
-    # the constraints: touchdown rate, spectral radius, same parameters elsewhere
+    # the constraints: touchdown rate, spectral radius, same parameters elsewhere; the
+    # verification that passed re-solved this same BVP (same nodes, same start) and checked
+    # them to its section_tol = 1e-8 and rho_tol = 1e-9
     assert abs(sol.q0[0] + 0.35) <= 1e-8
     rho = sol.floquet().spectral_radius
     assert rho <= 0.8 + 1e-9  # measured 0.79733
@@ -142,10 +144,14 @@ def test_fit_recovers_the_parameters_of_measured_touchdowns(start):
     res = optimize_design(start, DesignProblem(FREE, "fit", rho_max=None,
                                                data=truth.q0[None, :]))
     assert res.success, res.message
-    assert res.free["k1"] == pytest.approx(1020.0, rel=1e-7)
-    assert res.free["gamma"] == pytest.approx(1.48, rel=1e-7)
+    # the design NLP holds the BVP rows only to DesignOptions.tol = 1e-10, and the chart rows
+    # of the inverse BVP Jacobian reach 1773 here: the touchdown it fits is within 1.8e-7 of
+    # the re-solved one, i.e. k1 and gamma within 2.7e-7 and 1.05e-7 relative through
+    # pinv(dq0/dtheta) (measured 1.2e-10, 5.6e-11 and 1.2e-10; were rel 1e-7, atol 1e-9)
+    assert res.free["k1"] == pytest.approx(1020.0, rel=3e-7)
+    assert res.free["gamma"] == pytest.approx(1.48, rel=2e-7)
     sol = independent_check(start, res)
-    np.testing.assert_allclose(sol.q0, truth.q0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sol.q0, truth.q0, rtol=0, atol=2e-7)
 
 
 # ---------------------------------------------------------------- input errors
