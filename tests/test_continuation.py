@@ -308,13 +308,15 @@ def test_edubot_sequence_change_is_where_both_legs_land_at_once(edubot_branch):
     # located where segment 0 (TD1 -> TD2) has shrunk to min_duration = 1e-9 s. The locator
     # stops once the ends of a bracket of the sign change of durations[0] - t_min are
     # locate_tol apart in k1 and returns one end, so the duration is off by at most
-    # |d durations[0] / dk1| * locate_tol (slope 2.5e-4 s: 2.5e-12 s), plus 1e-12 for the
-    # corrector's residual tolerance on the solved duration (measured -7e-17 and +1.9e-12)
+    # |d durations[0] / dk1| * locate_tol (slope 2.5e-4 s: 2.5e-12 s) plus the solve error of
+    # the duration at both ends, |G^-1| on its row (148 here) x the corrector residual
+    # (2.5e-14 at the located end; the other is the same corrector locate_tol away).
+    # Measured -7e-17 and +1.9e-12 on two machines; the old 1e-12 was one of them.
     t_min = br.points[0].solution.solver.options.min_duration
     last = [p for p in br.points if p.sequence == OLD][-1]
     slope = abs((last.durations[0] - pt.durations[0]) / (last.param - sp.param))
     assert pt.durations[0] == pytest.approx(
-        t_min, abs=slope * ContinuationOptions().locate_tol + 1e-12)
+        t_min, abs=slope * ContinuationOptions().locate_tol + 2 * 150 * max(pt.residual, 1e-16))
     h, hd, th, thd = pt.z0
     # both legs at once: the leg-length gap 2 w sin th closes at |hd + w cos th thd| = 0.40 m/s,
     # so th = 0.40 * 1e-9 / (2 w) = 2.5e-9 at the located point (measured 2.5073e-9); the
