@@ -627,7 +627,8 @@ class BatchReturnMap:
 
 
 # ------------------------------------------------------------------ compiled maps
-_CFLAGS = ("-O2", "-shared", "-fPIC")
+# no fused multiply-adds, so the compiled map does the VM's operations on every CPU
+_CFLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 
 
 def cache_dir() -> Path:
