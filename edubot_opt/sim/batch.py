@@ -87,9 +87,9 @@ import numpy as np
 from edubot_opt.core.errors import ModelError, OptionError
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem
-from edubot_opt.sim.tableau import tableau as _tableau
+from edubot_opt.sim.tableau import rk_step
 
-__all__ = ["BatchStatus", "BatchResult", "BatchReturnMap", "cache_dir", "rk_step_expr"]
+__all__ = ["BatchStatus", "BatchResult", "BatchReturnMap", "cache_dir"]
 
 #: time value of a guard that did not cross (larger than any step)
 _NO_CROSSING = 1e30
@@ -164,34 +164,6 @@ class BatchResult:
     def no_return(self) -> np.ndarray:
         """``(n,)`` bool: no section crossing within ``t_max`` (or the step budget)."""
         return np.isin(self.status, (BatchStatus.TIME_LIMIT, BatchStatus.RUNNING))
-
-
-def rk_step_expr(rhs: ca.Function, x: ca.SX, p: ca.SX, h: ca.SX, method: str = "dop853"):
-    """One explicit RK step of length ``h`` of ``rhs(x, p)`` as an SX expression.
-
-    Parameters
-    ----------
-    rhs
-        Vector field ``(x, p) -> xdot``.
-    x, p, h
-        Start state, parameters and step length (symbolic or numeric).
-    method
-        ``'dop853'`` (12 stages, order 8, SciPy's tableau) or ``'rk4'``.
-
-    Returns
-    -------
-    casadi.SX
-        The state after the step.
-    """
-    A, B, _ = _tableau(method)
-    k = []
-    for i in range(len(B)):
-        xi = x
-        for j in range(i):
-            if A[i, j] != 0.0:
-                xi = xi + h * A[i, j] * k[j]
-        k.append(rhs(xi, p))
-    return x + h * sum(B[i] * k[i] for i in range(len(B)) if B[i] != 0.0)
 
 
 @dataclass(frozen=True)
@@ -417,7 +389,7 @@ class BatchReturnMap:
         z = ca.SX.sym("z", nz)
         p = ca.SX.sym("p", npar)
         x, m, t, _, last, nev = self._unpack(z)
-        x1 = rk_step_expr(mp.rhs, x, p, h, self.method)
+        x1 = rk_step(mp.rhs, x, p, h, self.method)
         g0, g1, r0, r1 = gfun(x, p), gfun(x1, p), rfun(x, p), rfun(x1, p)
         scale = tol * ca.fmax(1.0, ca.mmax(ca.fabs(x)))
         t1 = t + h
@@ -490,7 +462,7 @@ class BatchReturnMap:
         xa = ca.SX.sym("x", nx)
         pa = ca.SX.sym("p", npar)
         tau = ca.SX.sym("tau")
-        xt = rk_step_expr(mp.rhs, xa, pa, tau, self.method)
+        xt = rk_step(mp.rhs, xa, pa, tau, self.method)
         gt = mp.guards(xt, pa)
         newton = ca.Function(f"newton_{tag}", [xa, pa, tau], [gt, ca.jacobian(gt, tau), xt])
 
