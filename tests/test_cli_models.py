@@ -161,12 +161,13 @@ def test_runtime_registered_user_model(capsys, monkeypatch):
 
 
 # ------------------------------------------------------------ figures exit codes
-def _fake_make_figures(seen, notes=(), claims=()):
+def _fake_make_figures(seen, notes=(), claims=(), omitted=()):
     def fake(out_dir, quick=False, preset="edubot-paper", log=None, **kw):
         seen["preset"] = preset
         return SimpleNamespace(out_dir=Path(out_dir), summary=Path(out_dir) / "summary.md",
                                files={"fig3_roll_height": [Path(out_dir) / "f.png"]},
                                claims=list(claims), notes=list(notes), timings={},
+                               omitted=list(omitted),
                                results=SimpleNamespace(params={"k1": 1000.0}))
     return fake
 
@@ -195,6 +196,21 @@ def test_figures_exit_code_when_incomplete(capsys, monkeypatch, tmp_path, notes,
     assert d["schema"] == "edubot_opt.figures" and d["success"] is (expected == EXIT_OK)
     assert len(d["incomplete"]) == (0 if expected == EXIT_OK else 1)
     assert seen["preset"] == "edubot-paper"
+
+
+def test_figures_left_out_by_quick_mode_is_not_missing(capsys, monkeypatch, tmp_path):
+    import edubot_opt.paper.figures as pf
+
+    # quick mode computes no continuation branch, so no bifurcation diagram: by design
+    assert pf._bifurcation_figures(SimpleNamespace(branches=[], quick=True)) == ({}, [])
+    _, notes = pf._bifurcation_figures(SimpleNamespace(branches=[], quick=False))
+    assert notes and "skipped" in notes[0]
+    seen: dict = {}
+    monkeypatch.setattr(pf, "make_figures",
+                        _fake_make_figures(seen, omitted=("bifurcation diagram (quick)",)))
+    code, out, err = run(capsys, "figures", "--out", str(tmp_path), "--quick")
+    assert code == EXIT_OK, err
+    assert "omitted  bifurcation diagram" in out and "missing" not in out
 
 
 def test_figures_set_and_preset(capsys, monkeypatch, tmp_path):

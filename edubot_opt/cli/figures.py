@@ -106,7 +106,8 @@ def cmd_figures(args: argparse.Namespace) -> int:
             "model": model_json(setup), "parameters": res.results.params,
             "overrides": setup.overrides, "out_dir": res.out_dir, "summary": res.summary,
             "files": {k: [str(p) for p in v] for k, v in res.files.items()},
-            "claims": claims, "notes": list(res.notes), "incomplete": gaps,
+            "claims": claims, "notes": list(res.notes), "omitted": list(res.omitted),
+            "incomplete": gaps,
             "success": not gaps, "timings": res.timings,
         }, units_json(setup.system, {"timings": "s"}))
     else:
@@ -114,6 +115,8 @@ def cmd_figures(args: argparse.Namespace) -> int:
         print(f"summary  {res.summary}")
         for c in claims:
             print(f"  ({c['key']}) {c['verdict']:<12} {c['statement']}")
+        for what in res.omitted:
+            print(f"omitted  {what}")
         for gap in gaps:
             print(f"missing  {gap}")
     return EXIT_INCOMPLETE if gaps else EXIT_OK

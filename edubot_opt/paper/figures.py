@@ -502,8 +502,9 @@ def _vector_field_figures(results: PaperResults, quick: bool) -> tuple[dict[str,
 def _bifurcation_figures(results: PaperResults) -> tuple[dict[str, Figure], list[str]]:
     """Fig. 7 from continuation branches through :mod:`edubot_opt.viz.branch`."""
     if not results.branches:
-        return {}, ["bifurcation diagram skipped: no continuation branch computed"
-                    + (" (quick mode)" if results.quick else "")]
+        if results.quick:  # quick mode computes no branch by design: nothing is missing
+            return {}, []
+        return {}, ["bifurcation diagram skipped: no continuation branch computed"]
     from edubot_opt.viz import branch as plots_branch
 
     fn = getattr(plots_branch, "plot_bifurcation", None)
@@ -534,7 +535,10 @@ class FiguresResult:
     results
         The :class:`~edubot_opt.paper.analysis.PaperResults` behind it.
     notes
-        Skipped or failed figures.
+        Skipped or failed figures (each one is something promised and missing).
+    omitted
+        What the mode leaves out by design (quick mode: the bifurcation diagram,
+        which needs continuation branches).
     timings
         Seconds per stage (analysis and drawing).
     """
@@ -546,6 +550,7 @@ class FiguresResult:
     results: PaperResults
     notes: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    omitted: list[str] = field(default_factory=list)
 
 
 #: figure stem -> caption in the summary
@@ -715,7 +720,10 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
 
         pr = get_preset(preset)
         sources = {n: pr.source(n) for n in results.params}
+    omitted = (["bifurcation diagram (quick mode computes no continuation branch)"]
+               if results.quick and not results.branches else [])
     summary = out / "summary.md"
-    _write_text_atomic(summary, summary_markdown(results, claims, files, out, notes, timings,
-                                                 sources))
-    return FiguresResult(out, files, summary, claims, results, notes, timings)
+    _write_text_atomic(summary, summary_markdown(
+        results, claims, files, out, notes + [f"left out by design: {o}" for o in omitted],
+        timings, sources))
+    return FiguresResult(out, files, summary, claims, results, notes, timings, omitted)
