@@ -34,7 +34,8 @@ class Corrector:
         n = bvp.layout.size
         w, P = bvp.unknowns, bvp.params
         mu = ca.MX.sym("mu")  # scaled parameter
-        Pm = ca.vertcat(P[:index], mu * scale, P[index + 1:])
+        # 2-D slices: a 1x1 MX sliced linearly to nothing is 1x0, not 0x1 (one parameter)
+        Pm = ca.vertcat(P[:index, 0], mu * scale, P[index + 1:, 0])
         g_mu = ca.substitute([bvp.g], [P], [Pm])[0]
         wp, mup, tw, tmu = ca.MX.sym("wp", n), ca.MX.sym("mup"), ca.MX.sym("tw", n), ca.MX.sym("tm")
         arc = ca.dot(tw, w - wp) + tmu * (mu - mup)
