@@ -9,7 +9,11 @@
   exception.
 """
 
+import math
+
+import numpy as np
 import pytest
+from edubot_opt_problems.edubot import EDUBOT, edubot_model
 from edubot_opt_problems.simplest_walker import (
     GARCIA_1998,
     SIMPLEST_WALKER,
@@ -20,6 +24,10 @@ from edubot_opt_problems.simplest_walker import (
 from edubot_opt.continuation import ContinuationOptions, continue_gait
 from edubot_opt.orbit.gaits import solve_gait
 from edubot_opt.orbit.transcription import TranscriptionOptions
+from edubot_opt.sim.returnmap import ReturnMap
+from edubot_opt.sim.simulate import simulate
+
+EPS = np.finfo(float).eps
 
 #: Garcia et al. 1998: the period-one gait period-doubles at gamma = 0.0150884 (7 digits)
 GARCIA_PD_GAMMA = 0.0150884
@@ -43,3 +51,87 @@ def test_walker_period_doubling_located_by_continuation_in_gamma():
     assert abs(pd[0].param - GARCIA_PD_GAMMA) <= 1e-6
     assert pd[0].info["critical"] == pytest.approx(-1.0, abs=1e-5)
     assert pd[0].info["unstable_before"] == 0 and pd[0].info["unstable_after"] == 1
+
+
+# --------------------------------------------------- starts on the section
+@pytest.fixture(scope="module")
+def edubot():
+    m, p = edubot_model("damped"), EDUBOT.resolve()
+    return m, p, ReturnMap(m, p)
+
+
+def _td_rate(p, x, leg):
+    """Compression rate of ``leg`` (the touchdown guard's rate; touchdown: > 0), by hand."""
+    _, hd, th, thd = x
+    return -hd + (1 if leg == 1 else -1) * p["w"] * math.cos(th) * thd
+
+
+def test_leaving_the_section_is_not_a_return(edubot):
+    # on the touchdown section moving up (hd > 0): the touchdown guard sits on zero moving
+    # against its direction; it used to fire at t = 4e-16 s, a return q -> q (a spurious
+    # fixed point). The flow leaves the section and comes back in a ballistic flight.
+    m, p, P = edubot
+    for hd, th in ((0.002, 0.0), (0.002, 0.05), (1e-3, 0.0), (1e-5, 0.0), (1e-5, -0.05)):
+        r = P.evaluate([hd, th, 0.0])
+        assert r.success, r.message
+        leg = 2 if th < 0 else 1
+        assert r.events == [f"TD{leg}"]
+        t_flight = 2 * hd / p["g"]
+        # free flight is quadratic in t (DOP853 exact to rounding); the guard l0 - h is resolved
+        # to ~eps l0, so the crossing time to ~eps l0 / hd (measured <= 0.3x this bound)
+        assert abs(r.time - t_flight) <= 10 * EPS * p["l0"] / hd
+        # the next crossing enters (hd < 0): mirrored th -> -th, hd -> -hd to g |dt|
+        np.testing.assert_allclose(r.q, [-hd, -th, 0.0], rtol=0,
+                                   atol=10 * EPS * p["l0"] * p["g"] / hd)
+        ev = r.simulation.section_events[-1]
+        assert _td_rate(p, ev.state_before, leg) > 0
+        assert np.linalg.norm(r.q - [hd, th, 0.0]) > hd  # not a fixed point
+
+
+def test_plain_simulation_from_a_leaving_state_counts_the_genuine_crossing(edubot):
+    m, p, P = edubot
+    hd = 0.002
+    sim = simulate(m, P.lift([hd, 0.0, 0.0]), P.section.pre_mode, p, section_crossings=1)
+    assert [e.name for e in sim.events] == ["TD1"]
+    assert abs(sim.events[0].time - 2 * hd / p["g"]) <= 10 * EPS * p["l0"] / hd
+    assert np.all(np.diff(sim.t) >= 0)
+
+
+def test_grazing_start_fires_at_the_start_instant(edubot):
+    # hd = 0 at th = thd = 0: both guards zero with rate 0, gravity pulls the body in. The
+    # crossing is at the start (not counted), the return is the stance half-stride; it used
+    # to be counted at t = 4e-16 s, a 'return' to (0, 0, 0)
+    m, p, P = edubot
+    r = P.evaluate([0.0, 0.0, 0.0])
+    assert r.success, r.message
+    assert [(e.name, e.time) for e in r.simulation.events[:2]] == [("TD1", 0.0), ("TD2", 0.0)]
+    assert r.time > 0.1  # a half-stride (measured 0.2225 s)
+    assert np.all(np.diff(r.simulation.t) >= 0)
+    # the map is continuous from the entering side: P(-1e-12, 0, 0) within |dP/dhd| 1e-12
+    r1 = P.evaluate([-1e-12, 0.0, 0.0])
+    assert np.max(np.abs(r.q - r1.q)) < 1e-9
+
+
+@pytest.mark.parametrize("hd", [-1e-3, -1e-6, -1e-9, -1e-12, 0.0, 1e-12, 1e-9, 1e-6, 1e-3])
+def test_every_return_near_hd_zero_is_a_genuine_crossing(edubot, hd):
+    m, p, P = edubot
+    for th in (0.0, 0.05, -0.05):
+        for thd in (0.0, 0.1, -0.1):
+            q = [hd, th, thd]
+            r = P.evaluate(q)
+            assert r.success, (q, r.message)
+            ev = r.simulation.section_events[-1]
+            # a return is resolvably after the start (brentq resolves 4 eps) ...
+            assert ev.time > 100 * 4 * EPS, q
+            # ... and crosses the touchdown guard in its direction (compression rate > 0)
+            assert _td_rate(p, ev.state_before, ev.info["leg"]) > 0, q
+            # at t = 0 exactly the legs on the ground entering it fire (and grazing ones, rate
+            # 0, that gravity pulls in), never one leaving it
+            x0 = P.lift(q)
+            on = [leg for leg in (1, 2)
+                  if abs(x0[0] - p["l0"] - (1 if leg == 1 else -1) * p["w"] * math.sin(th))
+                  < 1e-15]
+            entering = {f"TD{leg}" for leg in on if _td_rate(p, x0, leg) > 0}
+            not_leaving = {f"TD{leg}" for leg in on if _td_rate(p, x0, leg) >= 0}
+            at_start = {e.name for e in r.simulation.events if e.time == 0.0}
+            assert entering <= at_start <= not_leaving, q

@@ -8,6 +8,10 @@ on its guard to rounding); at an event the reset is applied, the mode switched,
 and guards that are zero in the new mode with the right rate fire at the same
 instant (simultaneous touchdowns); each transition fires at most once per
 instant, so a self-transition with the identity reset does not fire again.
+A guard that is zero without a rate in its direction (a touchdown guard after
+the liftoff, or a state lifted onto the section but leaving it) waits for its
+genuine crossing: the rounding zeros of the guard just after the start are no
+crossing.
 Physical outcomes are statuses, not exceptions.
 """
 
@@ -219,7 +223,8 @@ def compiled(system: HybridSystem, mode: str) -> _Compiled:
 
 
 def _event_functions(
-    c: _Compiled, t_start: float, masked: frozenset[int], waiting: frozenset[int] = frozenset()
+    c: _Compiled, t_start: float, masked: frozenset[int], waiting: frozenset[int] = frozenset(),
+    band: float = 0.0,
 ) -> list[Callable]:
     """Terminal event functions of mode ``c``.
 
@@ -227,9 +232,18 @@ def _event_functions(
     direction (e.g. a self-transition with the identity reset). At ``t_start``
     they report a value strictly on the side they move to, so the solver does
     not detect the same crossing again at the start of the segment.
+
+    Guards in ``waiting`` are on zero at ``t_start`` (``|g| <= band``) without a
+    rate in their direction (e.g. a touchdown guard just after the liftoff).
+    While they stay within ``band`` of zero and their rate is still not in
+    their direction they report a value strictly on the side they come from:
+    just after the start ``g`` rounds to exactly 0 (the state has not changed
+    to rounding), which the solver's root finder would take for a crossing. A
+    genuine crossing has its rate in the guard's direction and is unaffected.
     """
     fns = []
     evaluate = c.guards.unary()
+    rates = c.rates.unary()
     cache: list = [None, None, None]  # t, y, guard values
 
     def guards(t, y):
@@ -243,11 +257,12 @@ def _event_functions(
 
         def ev(t, y, i=i, d=d, skip=i in masked, wait=i in waiting):
             g = guards(t, y)[i]
-            if t == t_start:
-                if skip:
-                    return d * max(abs(g), np.finfo(float).tiny)
-                if wait:  # on zero, not yet crossed: keep brentq off t_start
-                    return -d * max(abs(g), np.finfo(float).tiny)
+            if skip and t == t_start:
+                return d * max(abs(g), np.finfo(float).tiny)
+            # on zero, not yet crossed: keep brentq off t_start and off the rounding zeros
+            # next to it (rates only evaluated there)
+            if wait and abs(g) <= band and (t == t_start or d * rates(y)[i] <= 0):
+                return -d * max(abs(g), np.finfo(float).tiny)
             return g
 
         ev.terminal = True
@@ -409,6 +424,7 @@ class _Run:
         c = compiled(self.system, m)
         c.rhs.set(1, p)
         c.guards.set(1, p)
+        c.rates.set(1, p)
         masked = frozenset(self.hot_guards(c, x))  # fired at this instant and still on zero
         g0 = c.guards(x, p)
         tol0 = opt.guard_tol * max(1.0, np.max(np.abs(x)))
@@ -428,11 +444,21 @@ class _Run:
                 rtol=opt.rtol,
                 atol=opt.atol,
                 max_step=opt.max_step,
-                events=_event_functions(c, self.t, masked, waiting),
+                events=_event_functions(c, self.t, masked, waiting, tol0),
             )
         except (ValueError, ArithmeticError) as exc:  # solver blew up numerically
             self.stop(SimStatus.FAILED, f"integration failed in mode {m}: {exc}")
             return
+        if sol.status == 1:
+            # a waiting guard with rate 0 at the start (grazing) that crosses within the root
+            # finder's resolution (brentq xtol = 4 eps) of the start crosses at the start
+            # instant (in the first segment not counted as a section crossing)
+            res = 4 * np.finfo(float).eps * max(1.0, abs(self.t))
+            for k in waiting:
+                if len(sol.t_events[k]) and sol.t_events[k][0] - self.t <= res:
+                    sol.t_events[k][0] = self.t
+            if sol.t[-1] - self.t <= res:
+                sol.t[-1] = self.t
         self.record(sol.t, sol.y.T, m)
         if sol.status == -1:
             self.stop(SimStatus.FAILED, f"integration failed in mode {m}: {sol.message}")
@@ -504,7 +530,10 @@ def simulate(
     mode
         Initial mode. Guards that are zero at ``x0`` with a rate in their
         direction fire at once (so a state lifted onto the section starts with
-        its section event, recorded at ``t0`` but not counted).
+        its section event, recorded at ``t0`` but not counted), as do guards
+        with rate 0 that cross at once (grazing). A state on a guard but leaving
+        it (e.g. EduBot at touchdown with ``hd > 0``) is integrated to the
+        guard's next genuine crossing.
     params
         Parameter vector, or a mapping of names (validated, defaults fill the rest).
     section_crossings
