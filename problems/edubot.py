@@ -578,7 +578,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
         if sol.success and sol.sequence[0] == first:
             return sol
         attempts.append(f"{what}: {sol.message}")
-        failed.append(sol)
+        if sol.bvp is not None:  # else no BVP was posed (no return, no guess): nothing to rank
+            failed.append(sol)
     spring = "k1" if first == "TD1" else "k2"
     msg = (f"no {gait} gait (first touchdown {first}, spring {spring}) of {system.name} found: "
            + "; ".join(attempts))

@@ -9,10 +9,12 @@
   exception.
 """
 
+import json
 import math
 
 import numpy as np
 import pytest
+from cli_helpers import run
 from edubot_opt_problems.edubot import EDUBOT, edubot_model
 from edubot_opt_problems.simplest_walker import (
     GARCIA_1998,
@@ -21,8 +23,11 @@ from edubot_opt_problems.simplest_walker import (
     simplest_walker_model,
 )
 
+from edubot_opt.cli.common import EXIT_STOPPED
 from edubot_opt.continuation import ContinuationOptions, continue_gait
+from edubot_opt.core.errors import GaitNotFoundError, ModelError
 from edubot_opt.orbit.gaits import solve_gait
+from edubot_opt.orbit.solve import GaitStatus
 from edubot_opt.orbit.transcription import TranscriptionOptions
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import simulate
@@ -135,3 +140,69 @@ def test_every_return_near_hd_zero_is_a_genuine_crossing(edubot, hd):
             not_leaving = {f"TD{leg}" for leg in on if _td_rate(p, x0, leg) >= 0}
             at_start = {e.name for e in r.simulation.events if e.time == 0.0}
             assert entering <= at_start <= not_leaving, q
+
+
+# ------------------------------------------------------ seeds without a gait
+@pytest.mark.parametrize(
+    ("q", "status", "needles"),
+    [
+        # a large roll rate: EduBot rolls over in the air before the next touchdown
+        ([-0.3, 0.1, 40.0], GaitStatus.NO_RETURN, ["rolled over", "status terminal"]),
+        ([-3.5, 0.0, 0.0], GaitStatus.NO_RETURN, ["hit the ground", "status terminal"]),
+        # leaving the section upwards: the next crossing is a bare touchdown, no gait word
+        ([0.5, 0.0, 0.0], GaitStatus.NO_GUESS, ["TD1 poses no period-one BVP"]),
+    ],
+    ids=["roll-over", "body-ground", "no-word"],
+)
+def test_solve_gait_from_a_falling_seed_is_a_failed_solution(edubot, q, status, needles):
+    m, p, _ = edubot
+    sol = solve_gait(m, p, q)
+    assert not sol.success and sol.status is status
+    assert f"seed q = {q}" in sol.message and m.name in sol.message
+    for needle in needles:
+        assert needle in sol.message
+    assert sol.bvp is None and sol.sequence == () and sol.solver is None
+    np.testing.assert_array_equal(sol.q0, q)
+    d = json.loads(sol.to_json())
+    assert d["status"] == status.value and d["sequence"] == [] and d["period"] is None
+    assert d["touchdown"]["hd"] == q[0]
+
+
+def test_solve_gait_with_a_word_and_no_guess_names_the_fall():
+    # the walker on a level floor: the seed's stance leg stops (falls back), so neither the
+    # simulation nor the forced events give a guess for the given word
+    m = simplest_walker_model()
+    q = pre_impact_chart(*GARCIA_1998["state"][:2])
+    word = "heelstrike midstance heelstrike"
+    sol = solve_gait(m, {"gamma": 0.0}, q, sequence=word)
+    assert not sol.success and sol.status is GaitStatus.NO_GUESS
+    for needle in (f"seed q = {q.tolist()}", f"no guess for {word}", "fell backwards",
+                   "status terminal", "midstance does not fire"):
+        assert needle in sol.message
+    # an impossible word stays the caller's mistake
+    with pytest.raises(ModelError, match="end with a section event"):
+        solve_gait(m, {"gamma": 0.0}, q, sequence="heelstrike midstance")
+
+
+def test_fixed_point_cli_reports_a_falling_seed_as_not_found(capsys):
+    code, out, _ = run(capsys, "fixed-point", "--model", "simplest_walker", "--set",
+                       "gamma=0", "--json")
+    d = json.loads(out)
+    assert code == EXIT_STOPPED and d["success"] is False
+    assert "fell backwards" in d["message"] and d["sequence"] is None
+
+
+def test_edubot_gait_still_raises_when_no_seed_poses_a_bvp(edubot, monkeypatch):
+    # every attempt without a BVP (here: no return) is evidence, not a closest attempt
+    from edubot_opt_problems import edubot as model
+
+    import edubot_opt.orbit.gaits as gaits
+
+    real = gaits.solve_gait
+    monkeypatch.setitem(model.GAIT_SEEDS, ("damped", "dominant"),
+                        (model.GaitSeed((-0.3, 0.1, 40.0), "TD1 TD2 MC2 MC1 LO1 LO2 TD2"),))
+    monkeypatch.setattr(gaits, "solve_gait",
+                        lambda system, v, q, sequence=None, **kw: real(system, v, q, **kw))
+    m, p, _ = edubot
+    with pytest.raises(GaitNotFoundError, match="rolled over"):
+        model.edubot_gait(m, p, "dominant")

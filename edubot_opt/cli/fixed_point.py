@@ -167,6 +167,8 @@ def _solve(setup: ModelSetup, gait: str, energy, sequence, tell) -> _GaitRun:
             raise
         # a seed that does not return is a search that found nothing (exit 3)
         return _GaitRun(gait, None, one_line(exc), None)
+    if sol.bvp is None:  # no BVP posed from the seed (no return, no guess): as above
+        return _GaitRun(gait, None, one_line(sol.message), None)
     conf = None
     if sol.success:
         tell(f"confirming the {gait} gait by simulation ...")

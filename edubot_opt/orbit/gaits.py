@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -19,7 +20,14 @@ from scipy.integrate import solve_ivp
 
 from edubot_opt.core.errors import ModelError, NoReturnError
 from edubot_opt.model.hybrid import HybridSystem
-from edubot_opt.orbit.solve import GaitSolution, GaitSolver, SolveOptions
+from edubot_opt.orbit.solve import (
+    Admissibility,
+    AdmissibilityStatus,
+    GaitSolution,
+    GaitSolver,
+    GaitStatus,
+    SolveOptions,
+)
 from edubot_opt.orbit.transcription import (
     GuessTrajectory,
     Schedule,
@@ -72,7 +80,8 @@ def discover(
         q = P(q)
     r = P.evaluate(q)
     if not r.success:
-        raise NoReturnError(f"no return from q = {q.tolist()}: {r.message}")
+        raise NoReturnError(f"no return from q = {q.tolist()}: {r.message} (simulation status "
+                            f"{r.simulation.status.value})")
     return GaitGuess(q, tuple(r.events), r.simulation)
 
 
@@ -126,6 +135,19 @@ def forced_guess(
     return GuessTrajectory(z0, T, lambda j, t: sols[j](t))
 
 
+def _no_gait(system: HybridSystem, p: np.ndarray, seed: np.ndarray, status: GaitStatus,
+             message: str, solver: GaitSolver | None, energy: float | None) -> GaitSolution:
+    """The failed solution of a seed from which no BVP could be posed or guessed."""
+    z0 = np.asarray(system.function("lift")(seed, p)).ravel()
+    return GaitSolution(
+        success=False, status=status, message=message, system=system, bvp=None, params=p,
+        w=np.zeros(0), z0=z0, q0=seed.copy(), durations=np.zeros(0), period=math.nan,
+        residual=math.nan, error_estimate=math.nan,
+        admissibility=Admissibility(False, f"not checked: {status.value}",
+                                    status=AdmissibilityStatus.NOT_CHECKED),
+        ipopt_status="not_run", iterations=0, solve_time=0.0, energy=energy, solver=solver)
+
+
 def solve_gait(
     system: HybridSystem,
     params: Sequence[float] | Mapping[str, float],
@@ -170,10 +192,22 @@ def solve_gait(
     -------
     GaitSolution
         ``success`` is False (with the reason) when IPOPT fails or the orbit is
-        inadmissible.
+        inadmissible, and when the seed gives no BVP: status ``NO_RETURN`` (the
+        simulation from it does not return, e.g. the model falls, and no
+        ``sequence`` was given) or ``NO_GUESS`` (the scheduled events cannot be
+        forced from it, or its simulated return poses no period-one word); the
+        message names the seed and the simulation's status.
+
+    Raises
+    ------
+    ModelError
+        If a given ``sequence`` is impossible or ``solver`` was built for another.
     """
     p = _pvec(system, params)
     q = np.asarray(q, float)
+    seed = q.copy()
+    where = f"seed q = {seed.tolist()} of {system.name}"
+    no_return = ""  # why the simulation from the seed does not return, if it does not
     if solver is not None:
         closing = solver.bvp.options.closing
     else:
@@ -185,10 +219,13 @@ def solve_gait(
         try:
             found = discover(system, p, q, settle=settle, mirrored=closing == "symmetry")
             q = found.q
-        except NoReturnError:
+        except NoReturnError as exc:
             if sequence is None:
-                raise
-    if sequence is None:
+                return _no_gait(system, p, seed, GaitStatus.NO_RETURN, f"{where}: {exc}",
+                                solver, energy)
+            no_return = str(exc)
+    discovered = sequence is None
+    if discovered:
         sequence = found.sequence
         try:
             Schedule.from_sequence(system, sequence, closing)
@@ -196,18 +233,30 @@ def solve_gait(
             # the simulated return need not close (e.g. it lands on the other leg): try the
             # word ending with the closing event
             sequence = closing_word(system, sequence, closing) or sequence
-    schedule = Schedule.from_sequence(system, sequence, closing)
+    try:
+        schedule = Schedule.from_sequence(system, sequence, closing)
+    except ModelError as exc:
+        if not discovered:  # the caller's word: a usage error
+            raise
+        return _no_gait(system, p, seed, GaitStatus.NO_GUESS,
+                        f"{where}: the simulated return {' '.join(found.sequence)} poses no "
+                        f"period-one BVP: {exc}", solver, energy)
     if solver is not None and solver.bvp.schedule.events != schedule.events:
         raise ModelError(f"solver was built for {solver.bvp.schedule.word}, not {schedule.word}")
     if found is None:
         try:
             found = discover(system, p, q, mirrored=closing == "symmetry")
-        except NoReturnError:
-            found = None
+        except NoReturnError as exc:
+            found, no_return = None, str(exc)
     if found is not None and found.sequence[: len(schedule.events)] == schedule.events:
         guess = guess_from_simulation(schedule, found.simulation)
     else:
-        guess = forced_guess(system, schedule, p, q)
+        try:
+            guess = forced_guess(system, schedule, p, q)
+        except ModelError as exc:
+            why = f" (the simulation does not return: {no_return})" if no_return else ""
+            return _no_gait(system, p, seed, GaitStatus.NO_GUESS,
+                            f"{where}: no guess for {schedule.word}{why}: {exc}", solver, energy)
     if solver is None:
         energy_name = energy_output if energy is not None else None
         nodes = choose_nodes(system, schedule.modes, guess, p, transcription, energy_name)

@@ -64,6 +64,12 @@ class GaitStatus(str, Enum):
     INADMISSIBLE = "inadmissible"  #: a solved orbit that violates an admissibility condition
     #: declared a failure by its user (e.g. a gait search rejecting the orbit; see ``message``)
     FAILED = "failed"
+    #: no BVP posed: the simulation from the seed does not return to the section (the model
+    #: falls, or the time limit), so there is no event sequence
+    NO_RETURN = "no_return"
+    #: no BVP posed: no guess for the sequence from the seed (a scheduled guard never fires,
+    #: or the simulated return does not close into a period-one word)
+    NO_GUESS = "no_guess"
 
 
 _GAIT_FOUND = (GaitStatus.SUCCESS, GaitStatus.NOT_VERIFIED)
@@ -203,12 +209,15 @@ class GaitSolution:
         Largest constraint violation.
     error_estimate
         Distance of the BVP end state from an adaptive simulation at ``verify_rtol``.
+    bvp
+        The BVP; ``None`` when none was posed for the seed (``NO_RETURN``,
+        ``NO_GUESS``: then ``sequence``, ``modes``, ``w`` and ``durations`` are empty).
     """
 
     success: bool
     message: str
     system: HybridSystem
-    bvp: ShootingBVP
+    bvp: ShootingBVP | None
     params: np.ndarray
     w: np.ndarray
     z0: np.ndarray
@@ -241,11 +250,11 @@ class GaitSolution:
 
     @property
     def sequence(self) -> tuple[str, ...]:
-        return self.bvp.schedule.events
+        return () if self.bvp is None else self.bvp.schedule.events
 
     @property
     def modes(self) -> tuple[str, ...]:
-        return self.bvp.schedule.modes
+        return () if self.bvp is None else self.bvp.schedule.modes
 
     @property
     def event_times(self) -> np.ndarray:
