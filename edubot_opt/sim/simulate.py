@@ -532,7 +532,7 @@ def simulate(
         direction fire at once (so a state lifted onto the section starts with
         its section event, recorded at ``t0`` but not counted), as do guards
         with rate 0 that cross at once (grazing). A state on a guard but leaving
-        it (e.g. EduBot at touchdown with ``hd > 0``) is integrated to the
+        it (e.g. a body at touchdown height moving up) is integrated to the
         guard's next genuine crossing.
     params
         Parameter vector, or a mapping of names (validated, defaults fill the rest).
