@@ -235,6 +235,8 @@ class Diagram:
     status: DiagramStatus = DiagramStatus.INTERRUPTED
     message: str = ""
     elapsed: float = 0.0
+    #: what a diagram read from a file keeps of it (the model record)
+    stored: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
@@ -242,6 +244,10 @@ class Diagram:
 
     def seed_log(self, key: str) -> dict | None:
         return next((s for s in self.seeds if s["key"] == key), None)
+
+    def branch(self, id: int) -> DiagramBranch:
+        """The family with id ``id``."""
+        return next(f for f in self.branches if f.id == id)
 
 
 # ------------------------------------------------------------ orbit geometry
@@ -473,15 +479,15 @@ def _new_family(ctx: _Context, key: str, sol: GaitSolution, mu: float, origin: s
     d = ctx.diagram
     m = _match(ctx, sol, mu, None)
     if m is not None:
-        d.branches[m["branch"] - 1].merged.append({"key": key, "param": float(mu), **m})
+        d.branch(m["branch"]).merged.append({"key": key, "param": float(mu), **m})
         _log(ctx, key, mu, "duplicate", branch=m["branch"], distance=m["distance"])
         return None
     if len(d.branches) >= ctx.options.max_branches:
         _log(ctx, key, mu, "skipped", reason="max_branches")
         d.status = DiagramStatus.MAX_BRANCHES
         return None
-    fam = DiagramBranch(len(d.branches) + 1, key, float(mu), orbit_period(sol), origin,
-                        parent=parent)
+    new_id = max((f.id for f in d.branches), default=0) + 1
+    fam = DiagramBranch(new_id, key, float(mu), orbit_period(sol), origin, parent=parent)
     d.branches.append(fam)
     _log(ctx, key, mu, "branch", branch=fam.id)
     eps = ctx.options.continuation.locate_tol
@@ -527,6 +533,36 @@ def _switch(ctx: _Context, fam: DiagramBranch, resume) -> None:
                               f"{sp.param:.10g}", fam.id, resume)
             if new is not None:
                 _switch(ctx, new, resume)
+
+
+def _seed_branch(half: Branch, to: float) -> Branch:
+    """A branch holding only the seed (first point) of ``half``, to continue towards ``to``."""
+    seed = replace(half.points[0], tangent=None, solution=half.points[0].solution)
+    return Branch(half.model, half.param, dict(half.params), half.options, points=[seed],
+                  target=to, energy=half.energy, transcription=dict(half.transcription),
+                  stored=half.stored)
+
+
+def _resume_families(ctx: _Context, resume) -> None:
+    """Finish what a previous (interrupted) run left: unfinished or unstarted halves."""
+    d = ctx.diagram
+    gone = [f for f in d.branches if not f.halves]  # interrupted before its first point
+    for fam in gone:
+        d.branches.remove(fam)
+        d.seeds = [s for s in d.seeds if s["key"] != fam.seed_key]
+        call = fam.seed_key.rpartition("#")[0]
+        d.seeded = [c for c in d.seeded if c != call]
+    eps = ctx.options.continuation.locate_tol
+    for fam in list(d.branches):
+        for direction, end in (("up", ctx.hi), ("down", ctx.lo)):
+            half = fam.halves.get(direction)
+            if half is None and abs(end - fam.seed_param) > eps:
+                other = next(iter(fam.halves.values()))
+                fam.halves[direction] = _seed_branch(other, end)
+                half = fam.halves[direction]
+                half.status = BranchStatus.RUNNING
+            if half is not None and half.status not in _FINISHED:
+                _run_half(ctx, fam, direction, None, resume)
 
 
 def sample_values(lo: float, hi: float, n: int) -> list[float]:
@@ -605,12 +641,7 @@ def collect_diagram(
     ctx = _Context(system, param, index, float(lo), float(hi), options, d, progress, on_change)
     elapsed0 = d.elapsed
     try:
-        # resume what a previous run left unfinished
-        for fam in list(d.branches):
-            for direction in ("up", "down"):
-                half = fam.halves.get(direction)
-                if half is not None and half.status not in _FINISHED:
-                    _run_half(ctx, fam, direction, None, resume)
+        _resume_families(ctx, resume)
         for fam in list(d.branches):
             _switch(ctx, fam, resume)
         values = sample_values(lo, hi, options.samples)
