@@ -19,7 +19,16 @@ import sys
 import textwrap
 from collections.abc import Sequence
 
-from edubot_opt.cli import continue_, control, design, figures, fixed_point, simulate, sweep
+from edubot_opt.cli import (
+    continue_,
+    control,
+    design,
+    diagram,
+    figures,
+    fixed_point,
+    simulate,
+    sweep,
+)
 from edubot_opt.cli.common import (
     COMMON_EXIT_CODES_TEXT,
     EXIT_FAILED,
@@ -42,7 +51,7 @@ __all__ = ["main", "build_parser", "add_common_options", "model_from_args", "Mod
            "version", "EXIT_OK", "EXIT_USAGE", "EXIT_STOPPED", "EXIT_FAILED"]
 
 #: the command modules, in the order of the help
-COMMANDS = (simulate, fixed_point, continue_, figures, sweep, control, design)
+COMMANDS = (simulate, fixed_point, continue_, diagram, figures, sweep, control, design)
 
 
 def version() -> str:

@@ -683,6 +683,8 @@ def collect_diagram(
     except KeyboardInterrupt:
         d.status, d.message = DiagramStatus.INTERRUPTED, "interrupted by the user"
         d.elapsed = elapsed0 + time.perf_counter() - t0
+        if on_change is not None:  # keep what was computed (the interrupted half too)
+            on_change(d)
         raise
     d.elapsed = elapsed0 + time.perf_counter() - t0
     _finish(d)
