@@ -127,6 +127,7 @@ class DiagramOptions:
 class DiagramStatus(str, Enum):
     """How :func:`collect_diagram` ended."""
 
+    RUNNING = "running"  #: being collected (a file written mid-run says so)
     COMPLETED = "completed"  #: every family was followed to a regular end
     INCOMPLETE = "incomplete"  #: some half stalled or is not resolved (see its message)
     NO_GAIT = "no_gait"  #: no provider gave a gait
@@ -232,7 +233,7 @@ class Diagram:
     branches: list[DiagramBranch] = field(default_factory=list)
     seeds: list[dict] = field(default_factory=list)
     seeded: list[str] = field(default_factory=list)
-    status: DiagramStatus = DiagramStatus.INTERRUPTED
+    status: DiagramStatus = DiagramStatus.RUNNING
     message: str = ""
     elapsed: float = 0.0
     #: what a diagram read from a file keeps of it (the model record)
@@ -635,7 +636,7 @@ def collect_diagram(
             raise ModelError(f"the stored diagram is over {d.param} in [{d.lo:g}, {d.hi:g}] of "
                              f"{d.model}, not {param} in [{lo:g}, {hi:g}] of {system.name}")
         d.options = options
-        d.status, d.message = DiagramStatus.INTERRUPTED, ""
+        d.status, d.message = DiagramStatus.RUNNING, ""
     else:
         d = Diagram(system.name, param, float(lo), float(hi), base, options)
     ctx = _Context(system, param, index, float(lo), float(hi), options, d, progress, on_change)
