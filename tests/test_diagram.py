@@ -266,3 +266,12 @@ def test_cli_out_of_another_study_is_refused(edubot_run, capsys):
     code, out, err = run(capsys, "diagram", "--preset", "edubot-paper", "--from", "1000",
                          "--to", "1030", "--out", str(path))
     assert_usage_error(code, out, err, "holds a diagram")
+
+
+def test_cli_help_shows_the_exit_codes(capsys):
+    from edubot_opt.cli import diagram
+
+    code, out, _ = run(capsys, "diagram", "--help")
+    assert code == 0
+    assert " ".join(diagram.EXIT_CODES_TEXT.split()) in " ".join(out.split())
+    assert "--from" in out and "--json" in out and "--out" in out
