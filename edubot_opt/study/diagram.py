@@ -427,10 +427,12 @@ def _on_point(ctx: _Context, fam: DiagramBranch, holder: dict):
                                      f"{pt.param:.10g}")
         if pt.solution is not None and len(branch.points) > 1:
             m = _match(ctx, pt.solution, pt.param, branch)
-            if m is not None and m["branch"] != fam.id:
-                raise _Stop("joins", m, f"joins branch {m['branch']} at {ctx.param} = "
-                                        f"{pt.param:.10g} (touchdowns {m['distance']:.2g} "
-                                        f"apart, {m['how']})")
+            if m is not None:
+                # its own other half: the family is a closed loop
+                whom = (f"branch {m['branch']}" if m["branch"] != fam.id
+                        else "its other half (a closed loop)")
+                raise _Stop("joins", m, f"joins {whom} at {ctx.param} = {pt.param:.10g} "
+                                        f"(touchdowns {m['distance']:.2g} apart, {m['how']})")
 
     return check
 
