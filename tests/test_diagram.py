@@ -275,3 +275,26 @@ def test_cli_help_shows_the_exit_codes(capsys):
     assert code == 0
     assert " ".join(diagram.EXIT_CODES_TEXT.split()) in " ".join(out.split())
     assert "--from" in out and "--json" in out and "--out" in out
+
+
+def test_a_jump_across_a_sequence_change_is_flagged(ball):
+    from dataclasses import replace
+
+    from edubot_opt.continuation import SpecialPoint
+
+    fam = ball.branches[0]
+    assert fam.jumps() == []  # no sequence change on the ball's family
+    up = fam.halves["up"]
+    a = up.points[3]
+    info = {"continued": True, "old_sequence": ["x"], "new_sequence": list(a.sequence)}
+    # located on the family (continuous): no jump
+    up.special_points.append(SpecialPoint("sequence_change", a.param, replace(a), info))
+    assert fam.jumps() == []
+    # located 0.1 away from the next point in the new word: a jump to another orbit
+    up.special_points[-1] = SpecialPoint("sequence_change", a.param,
+                                         replace(a, z0=a.z0 + [0.0, 0.1, 0.0]), info)
+    try:
+        (j,) = fam.jumps()
+        assert j["distance"] == pytest.approx(0.1) and j["param"] == a.param
+    finally:
+        up.special_points.pop()

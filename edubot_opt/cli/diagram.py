@@ -255,6 +255,9 @@ def _print(setup: ModelSetup, d, saved: str | None, figures: list[str]) -> None:
             if sp.type in ("end", "stability_change"):
                 continue
             print(f"  {sp.type:<17} {d.param} = {sp.param:.10g}")
+        for j in fam.jumps():
+            print(f"  jump      at {d.param} = {j['param']:.10g} the touchdown state jumps by "
+                  f"{j['distance']:.3g} into {' '.join(j['new_sequence'])} (another orbit)")
         for direction, h in fam.halves.items():
             print(f"  end {direction:<5} {h.status}: {h.message}")
         if fam.merged:

@@ -13,7 +13,7 @@ and the SHA-256 of the canonical payload)::
         "seeds": [...], "seeded": [...],
         "branches": [{
           "id", "seed_key", "seed_param", "period", "origin", "parent", "merged",
-          "words", "stability", "status", "success", "message",
+          "words", "stability", "jumps", "status", "success", "message",
           "points": [...], "special_points": [...], "ends": [...],
           "halves": {"down": <branch document>, "up": <branch document>}
         }]
@@ -23,11 +23,13 @@ and the SHA-256 of the canonical payload)::
 ``points`` are the points of the family from its ``lo`` end to its ``hi`` end
 in the schema of ``edubot-opt continue --json`` (``period`` is the orbit's
 time period in s) plus ``half_strides``, the family's period in half-strides.
-``ends`` says, for each half, where and why it ended, with the evidence (the
-end marker's record, the last located sequence change). ``halves`` are the
-complete branch documents of :func:`~edubot_opt.io.persistence.branch_document`
-(each with its own checksum), from which :func:`load_diagram` rebuilds the
-branches, so a diagram resumes like a branch.
+``jumps`` lists the located sequence changes across which the touchdown state
+jumps (the re-posed orbit is another one). ``ends`` says, for each half,
+where and why it ended, with the evidence (the end marker's record, the last
+located sequence change). ``halves`` are the complete branch documents of
+:func:`~edubot_opt.io.persistence.branch_document` (each with its own
+checksum), from which :func:`load_diagram` rebuilds the branches, so a
+diagram resumes like a branch.
 """
 
 from __future__ import annotations
@@ -148,6 +150,7 @@ def diagram_summary(diagram: Diagram, system: HybridSystem | None = None) -> dic
             "merged": [dict(m) for m in fam.merged],
             "words": [list(w) for w in fam.words],
             "stability": fam.stability,
+            "jumps": fam.jumps(),
             "status": fam.status.value, "success": fam.success, "message": fam.message,
             "points": [point_record(p, states, chart, fam.period) for p in fam.points],
             "special_points": [_special_record(s, states, chart, fam.period)

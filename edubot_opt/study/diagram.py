@@ -53,6 +53,12 @@ __all__ = ["SeedProvider", "DiagramOptions", "DiagramStatus", "DiagramBranch", "
            "collect_diagram", "orbit_period", "orbit_distance", "touchdowns",
            "stability_segments"]
 
+#: a touchdown state that moves more than this across a located sequence change marks a jump
+#: to another orbit: between the located point and the first point in the new word the
+#: parameter moves by a fraction of one step, over which a continuous family's touchdown
+#: moves by orders of magnitude less (EduBot: |dz/dk1| ~ 1e-4 per N/m, steps < 10 N/m)
+JUMP_TOL = 1e-3
+
 #: branch statuses after which a half is not continued again
 _FINISHED = (BranchStatus.COMPLETED, BranchStatus.MAX_POINTS, BranchStatus.ENDED,
              BranchStatus.FOLD, BranchStatus.STALLED, BranchStatus.INACCURATE)
@@ -184,6 +190,33 @@ class DiagramBranch:
     @property
     def stability(self) -> list[dict]:
         return stability_segments(self.points)
+
+    def jumps(self, tol: float = JUMP_TOL) -> list[dict]:
+        """Sequence changes where the touchdown state jumps (the re-posed orbit is another one).
+
+        At a sequence change of one family the orbit, and so its touchdown, is
+        continuous: the first point in the new word lies a fraction of a step
+        beyond the located point. A difference above ``tol`` (max norm) flags
+        that the re-posing landed on a different orbit; the family is then two
+        families joined there.
+        """
+        out = []
+        for half in self.halves.values():
+            for sp in half.special_points:
+                new = sp.info.get("new_sequence")
+                if sp.type != "sequence_change" or not sp.info.get("continued") or \
+                        sp.point is None:
+                    continue
+                after = [p for p in half.points if list(p.sequence) == list(new)]
+                if not after:
+                    continue
+                nxt = min(after, key=lambda p, mu=sp.param: abs(p.param - mu))
+                d = float(np.max(np.abs(nxt.z0 - sp.point.z0)))
+                if d > tol:
+                    out.append({"param": float(sp.param), "distance": d,
+                                "old_sequence": list(sp.info.get("old_sequence") or []),
+                                "new_sequence": list(new), "next_param": float(nxt.param)})
+        return out
 
     @property
     def finished(self) -> bool:
