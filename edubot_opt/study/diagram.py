@@ -743,7 +743,3 @@ def _finish(d: Diagram) -> None:
         d.status = DiagramStatus.COMPLETED
         d.message = f"{n} branches, every one followed to a regular end"
 
-
-def with_continuation(options: DiagramOptions, **kw) -> DiagramOptions:
-    """``options`` with fields of its continuation options replaced."""
-    return replace(options, continuation=replace(options.continuation, **kw))
