@@ -22,9 +22,9 @@ from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.io.persistence import (
     SCHEMA,
     SCHEMA_VERSION,
-    _digest,
     load_branch,
     model_from_info,
+    payload_digest,
     resume_branch,
     save_branch,
 )
@@ -209,7 +209,7 @@ def test_wrong_schema_and_version_rejected(saved):
 def test_missing_key_rejected(saved):
     def edit(doc):  # a consistent checksum: the file is complete but lacks a key
         del doc["payload"]["points"][2]["durations"]
-        doc["sha256"] = _digest(doc["payload"])
+        doc["sha256"] = payload_digest(doc["payload"])
 
     _rewrite(saved, edit)
     with pytest.raises(PersistenceError,
@@ -227,7 +227,7 @@ def test_multipliers_written_with_abs_and_read_without(half, saved):
         for pt in doc["payload"]["points"]:
             for m in pt["multipliers"]:
                 del m["abs"]
-        doc["sha256"] = _digest(doc["payload"])
+        doc["sha256"] = payload_digest(doc["payload"])
 
     _rewrite(saved, edit)
     old = load_branch(saved)
@@ -240,7 +240,7 @@ def test_status_loaded_as_enum_and_unknown_rejected(half, saved):
 
     def edit(doc):
         doc["payload"]["status"] = "exploded"
-        doc["sha256"] = _digest(doc["payload"])
+        doc["sha256"] = payload_digest(doc["payload"])
 
     _rewrite(saved, edit)
     with pytest.raises(PersistenceError, match=r"payload\.status: 'exploded' is not one of"):

@@ -44,12 +44,12 @@ from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.core.files import write_atomic
 from edubot_opt.core.jsonio import multipliers_json
 from edubot_opt.io.persistence import (
-    _decode,
-    _digest,
-    _encode,
-    _reject_constant,
     branch_document,
     branch_from_document,
+    decode_value,
+    encode_value,
+    payload_digest,
+    reject_constant,
 )
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.study.diagram import Diagram, DiagramBranch, DiagramOptions, DiagramStatus
@@ -118,7 +118,7 @@ def _model_record(diagram: Diagram, system: HybridSystem | None) -> dict:
     if system is not None:
         sec = system.section
         return {"name": system.name, "family": system.info.get("family"),
-                "info": _encode(dict(system.info), "system.info"),
+                "info": encode_value(dict(system.info), "system.info"),
                 "state_names": list(system.state_names),
                 "parameter_names": list(system.parameter_names),
                 "chart_names": list(sec.chart_names) if sec is not None else []}
@@ -174,10 +174,10 @@ def diagram_document(diagram: Diagram, system: HybridSystem | None = None) -> di
     payload = diagram_summary(diagram, system)
     for rec, fam in zip(payload["branches"], diagram.branches, strict=True):
         rec["halves"] = {d: branch_document(h, system) for d, h in fam.halves.items()}
-    payload = _encode(payload, "diagram")
+    payload = encode_value(payload, "diagram")
     return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION,
             "written_by": {"package": "edubot_opt", "version": __version__},
-            "sha256": _digest(payload), "payload": payload}
+            "sha256": payload_digest(payload), "payload": payload}
 
 
 def _check(doc, source: str) -> dict:
@@ -193,7 +193,7 @@ def _check(doc, source: str) -> dict:
     if not isinstance(payload, dict) or "sha256" not in doc:
         raise PersistenceError(f"{source}: missing payload or sha256")
     try:
-        digest = _digest(payload)
+        digest = payload_digest(payload)
     except ValueError as exc:
         raise PersistenceError(f"{source}: payload is not strict JSON: {exc}") from exc
     if doc["sha256"] != digest:
@@ -226,7 +226,7 @@ def diagram_from_document(doc, source: str = "<document>") -> Diagram:
         Wrong schema or version, checksum mismatch, missing or malformed keys.
     """
     raw = _check(doc, source)
-    p = _decode(raw)
+    p = decode_value(raw)
     try:
         lo, hi = (float(v) for v in p["range"])
         d = Diagram(p["model"]["name"], p["param"], lo, hi,
@@ -238,7 +238,7 @@ def diagram_from_document(doc, source: str = "<document>") -> Diagram:
         for i, rec in enumerate(raw["branches"]):
             fam = DiagramBranch(int(rec["id"]), rec["seed_key"], float(rec["seed_param"]),
                                 int(rec["period"]), rec["origin"], parent=rec["parent"],
-                                merged=[_decode(m) for m in rec["merged"]])
+                                merged=[decode_value(m) for m in rec["merged"]])
             for direction, bdoc in rec["halves"].items():
                 fam.halves[direction] = branch_from_document(
                     bdoc, f"{source}: branches[{i}].halves.{direction}")
@@ -271,7 +271,7 @@ def load_diagram(path: str | os.PathLike) -> Diagram:
     except (OSError, UnicodeDecodeError) as exc:
         raise PersistenceError(f"{source}: cannot read the diagram file: {exc}") from exc
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=reject_constant)
     except ValueError as exc:
         raise PersistenceError(f"{source}: not a valid JSON file (truncated or damaged?): "
                                f"{exc}") from exc

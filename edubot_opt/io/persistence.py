@@ -69,7 +69,8 @@ from edubot_opt.orbit.transcription import TranscriptionOptions
 
 __all__ = [
     "SCHEMA", "SCHEMA_VERSION", "register_model_factory", "model_from_info", "branch_document",
-    "branch_from_document", "save_branch", "load_branch", "resume_branch",
+    "branch_from_document", "save_branch", "load_branch", "resume_branch", "encode_value",
+    "decode_value", "payload_digest", "reject_constant",
 ]
 
 SCHEMA = "edubot_opt.branch"
@@ -82,7 +83,7 @@ RESUME_TOL = 1e-9
 
 
 # ---------------------------------------------------------------- encoding
-def _encode(obj, where: str):
+def encode_value(obj, where: str):
     """JSON-ready copy of ``obj``: arrays to lists, non-finite floats tagged."""
     if obj is None or isinstance(obj, (str, bool)):
         return obj
@@ -96,30 +97,30 @@ def _encode(obj, where: str):
             return v
         return {"$float": "NaN" if math.isnan(v) else ("Infinity" if v > 0 else "-Infinity")}
     if isinstance(obj, np.ndarray):
-        return _encode(obj.tolist(), where)
+        return encode_value(obj.tolist(), where)
     if isinstance(obj, Mapping):
         out = {}
         for k, v in obj.items():
             if not isinstance(k, str):
                 raise PersistenceError(f"cannot store {where}: key {k!r} is not a string")
-            out[k] = _encode(v, f"{where}.{k}")
+            out[k] = encode_value(v, f"{where}.{k}")
         return out
     if isinstance(obj, (list, tuple)):
-        return [_encode(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+        return [encode_value(v, f"{where}[{i}]") for i, v in enumerate(obj)]
     raise PersistenceError(f"cannot store {where}: value of type {type(obj).__name__}")
 
 
 _NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
 
-def _decode(obj):
-    """Inverse of :func:`_encode` for the tagged non-finite floats."""
+def decode_value(obj):
+    """Inverse of :func:`encode_value` for the tagged non-finite floats."""
     if isinstance(obj, dict):
         if len(obj) == 1 and "$float" in obj and obj["$float"] in _NONFINITE:
             return _NONFINITE[obj["$float"]]
-        return {k: _decode(v) for k, v in obj.items()}
+        return {k: decode_value(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_decode(v) for v in obj]
+        return [decode_value(v) for v in obj]
     return obj
 
 
@@ -128,14 +129,15 @@ def _canonical(payload) -> bytes:
                       allow_nan=False).encode("ascii")
 
 
-def _digest(payload) -> str:
+def payload_digest(payload) -> str:
+    """SHA-256 of the canonical JSON of ``payload`` (sorted keys, no spaces, ASCII)."""
     return hashlib.sha256(_canonical(payload)).hexdigest()
 
 
 def _multiplier_doc(z: complex) -> dict:
     """:func:`multiplier_record` of ``z``, with non-finite parts kept (not null).
 
-    The reader needs ``re`` and ``im`` back bit for bit; ``_encode`` writes the
+    The reader needs ``re`` and ``im`` back bit for bit; ``encode_value`` writes the
     non-finite ones with its lossless marker. ``abs`` is for readers of the
     file and is ignored on load (files without it load the same).
     """
@@ -178,7 +180,7 @@ def _context(branch: Branch, system: HybridSystem | None) -> dict:
         model = {
             "name": system.name,
             "family": system.info.get("family"),
-            "info": _encode(dict(system.info), "system.info"),
+            "info": encode_value(dict(system.info), "system.info"),
             "state_names": list(system.state_names),
             "parameter_names": list(system.parameter_names),
             "chart_names": list(sec.chart_names) if sec is not None else [],
@@ -247,12 +249,12 @@ def branch_document(branch: Branch, system: HybridSystem | None = None) -> dict:
         "points": [_point_doc(p) for p in branch.points],
         "special_points": specials,
     }
-    payload = _encode(payload, "branch")
+    payload = encode_value(payload, "branch")
     return {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "written_by": {"package": "edubot_opt", "version": __version__},
-        "sha256": _digest(payload),
+        "sha256": payload_digest(payload),
         "payload": payload,
     }
 
@@ -397,7 +399,7 @@ def _check_document(doc, source: str) -> dict:
     if not isinstance(payload, dict):
         raise PersistenceError(f"{source}: payload: expected an object")
     try:
-        digest = _digest(payload)
+        digest = payload_digest(payload)
     except ValueError as exc:  # a NaN/Infinity literal cannot be canonicalised
         raise PersistenceError(f"{source}: payload is not strict JSON: {exc}") from exc
     if doc["sha256"] != digest:
@@ -427,7 +429,7 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
         Wrong schema or version, checksum mismatch, missing or malformed keys.
     """
     raw = _check_document(doc, source)
-    payload = _decode(raw)
+    payload = decode_value(raw)
     r = _Reader(source)
     w = "payload"
     model = r.obj(payload, "model", w)
@@ -526,7 +528,8 @@ def save_branch(branch: Branch, path: str | os.PathLike, system: HybridSystem | 
     return path
 
 
-def _reject_constant(name: str):
+def reject_constant(name: str):
+    """``json.load(parse_constant=...)`` hook: NaN and Infinity are not strict JSON."""
     raise ValueError(f"non-standard JSON constant {name}")
 
 
@@ -558,7 +561,7 @@ def load_branch(path: str | os.PathLike) -> Branch:
     except (OSError, UnicodeDecodeError) as exc:
         raise PersistenceError(f"{source}: cannot read the branch file: {exc}") from exc
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=reject_constant)
     except ValueError as exc:
         raise PersistenceError(f"{source}: not a valid JSON file (truncated or damaged?): "
                                f"{exc}") from exc
@@ -571,7 +574,7 @@ def _resume_solution(branch: Branch, ctx: dict, source: str):
     if last.w is None:
         raise PersistenceError(f"{source}: the last point stores no decision vector w, so the "
                                "branch cannot be resumed")
-    model = _decode(ctx["model"])
+    model = decode_value(ctx["model"])
     system = model_from_info(model.get("info", {}), name=branch.model)
     if list(system.parameter_names) != list(model.get("parameter_names", [])):
         raise PersistenceError(f"{source}: the rebuilt model {system.name!r} has parameters "
