@@ -38,7 +38,7 @@ from edubot_opt.core.jsonio import multipliers_json
 
 __all__ = [
     "Floquet", "floquet_from_solution", "ift_jacobian", "saltation_matrix", "SaltationProduct",
-    "saltation_product", "return_map_sensitivities",
+    "saltation_product", "return_map_sensitivities", "guard_lift_jacobian",
 ]
 
 
@@ -322,3 +322,33 @@ def ift_jacobian(sol) -> np.ndarray:
     matrices (the ``A`` of :func:`return_map_sensitivities`).
     """
     return return_map_sensitivities(sol)[0]
+
+
+def guard_lift_jacobian(system, x, p, mode: str, transition: str) -> np.ndarray:
+    """Jacobian of the section lift on the smooth piece that is ``transition``'s guard.
+
+    A section made of several guards (EduBot: ``x1 = 0`` for ``th > 0``,
+    ``x2 = 0`` for ``th < 0``) has a kink where they meet, and the model's
+    ``lift_jacobian`` there is neither side's. On the piece ``g = 0`` the lift
+    ``L = dx/dq`` solves ``[chart_x; g_x] L = [I; 0]`` (chart and guard
+    together determine the state to first order).
+
+    Parameters
+    ----------
+    system
+        The hybrid system (with a section).
+    x, p
+        Section state (on the guard) and parameters.
+    mode, transition
+        The section transition whose guard is the piece.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``nx x d``.
+    """
+    C = np.asarray(system.function("chart_jacobian")(x, p))
+    _, dg, _ = system.function("event_jacobians", mode, transition)(x, p)
+    A = np.vstack([C, np.asarray(dg, float).reshape(1, -1)])
+    rhs = np.vstack([np.eye(C.shape[0]), np.zeros((1, C.shape[0]))])
+    return np.linalg.solve(A, rhs)

@@ -15,6 +15,13 @@ each segment end, resets between segments, and the closing condition
 section guard at ``z0`` is implied by the closing condition and the last guard,
 so it is not imposed twice.
 
+Events joined by ``+`` in a word (``TD1+TD2``) coincide: the segment between
+them is fixed at duration 0 and the second event's guard must vanish at the
+same state. A coincidence is one condition more than unknowns, so such a
+problem is overdetermined unless a symmetry makes it consistent; it is solved
+by :func:`edubot_opt.orbit.coincident.solve_coincident` (Gauss-Newton), not by
+IPOPT.
+
 Conservative systems get the standard unfolding: the vector field becomes
 ``f + lam grad E`` with a free ``lam`` and the constraint ``E(z0) = E_target``;
 ``lam = 0`` at any periodic solution, and the problem stays square and regular.
@@ -184,17 +191,47 @@ class Schedule:
     events: tuple[str, ...]
     transitions: tuple[Transition, ...]
     modes: tuple[str, ...]
+    #: segments of fixed zero duration: events written ``a+b`` in the word
+    #: coincide (fire at the same state, in that order)
+    zero_segments: tuple[int, ...] = ()
 
     @property
     def n_segments(self) -> int:
         return len(self.modes)
 
+    @property
+    def groups(self) -> tuple[tuple[int, ...], ...]:
+        """Event indices grouped into coincident events (runs joined by zero segments)."""
+        out, cur = [], [0]
+        for k in range(1, len(self.events)):
+            if k - 1 in self.zero_segments:
+                cur.append(k)
+            else:
+                out.append(tuple(cur))
+                cur = [k]
+        out.append(tuple(cur))
+        return tuple(out)
+
     @classmethod
     def from_sequence(
         cls, system: HybridSystem, sequence: Sequence[str] | str, closing: str = "symmetry"
     ) -> Schedule:
-        """Resolve ``sequence`` (names, or a space-separated word) against ``system``."""
-        events = tuple(sequence.split()) if isinstance(sequence, str) else tuple(sequence)
+        """Resolve ``sequence`` (names, or a space-separated word) against ``system``.
+
+        Events joined by ``+`` (``"TD1+TD2 MC1+MC2 LO1+LO2 TD2"``) coincide: the
+        segment between them has duration 0 (:attr:`zero_segments`).
+        """
+        tokens = sequence.split() if isinstance(sequence, str) else list(sequence)
+        events, zero = [], []
+        for tok in tokens:
+            names = str(tok).split("+")
+            if any(not n for n in names):
+                raise ModelError(f"empty event name in {tok!r} of sequence {tokens}")
+            for i, n in enumerate(names):
+                if i:
+                    zero.append(len(events) - 1)
+                events.append(n)
+        events = tuple(events)
         sec = system.require_section()
         if len(events) < 2:
             raise ModelError(f"an event sequence needs at least two events, got {events}")
@@ -231,11 +268,15 @@ class Schedule:
                 f"sequence {' '.join(events)} does not close: its last event {last.name} is not "
                 f"the image of its first event {first.name} under the closing map"
             )
-        return cls(events, tuple(trs), tuple(modes))
+        if zero and zero[-1] >= len(modes):
+            raise ModelError(f"sequence {' '.join(tokens)}: the closing event cannot be joined "
+                             "to a following one")
+        return cls(events, tuple(trs), tuple(modes), tuple(zero))
 
     @property
     def word(self) -> str:
-        return " ".join(self.events)
+        """The word, coincident events joined by ``+``."""
+        return " ".join("+".join(self.events[k] for k in g) for g in self.groups)
 
 
 def closes(system: HybridSystem, first: Transition, last: Transition, closing: str) -> bool:
@@ -580,10 +621,12 @@ class ShootingBVP:
         return np.append(p, float(energy))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Variable bounds: durations ``>= 0``, everything else free."""
+        """Variable bounds: durations ``>= 0`` (``= 0`` for zero segments), the rest free."""
         lb = np.full(self.layout.size, -np.inf)
         ub = np.full(self.layout.size, np.inf)
         lb[self.layout.i_T] = 0.0
+        for j in self.schedule.zero_segments:
+            ub[self.layout.i_T.start + j] = 0.0
         return lb, ub
 
     def unpack(self, w: Sequence[float]) -> dict:
