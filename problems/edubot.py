@@ -613,3 +613,101 @@ for _variant in VARIANTS:
                                              "compression" if _variant == "damped"
                                              else "springs only (eq. 7)"),
     ))
+
+
+# ------------------------------------------------------------ symmetric hop
+#: the vertical hop's words: both legs touch down, reach maximum compression and
+#: lift off together (coincident events, see edubot_opt.orbit.coincident)
+SYMMETRIC_HOP_WORDS = {"damped": "TD1+TD2 MC1+MC2 LO1+LO2 TD2",
+                       "conservative": "TD1+TD2 LO1+LO2 TD2"}
+
+
+def edubot_symmetric_hop(system: HybridSystem, params, energy: float | None = None,
+                         hd: float | None = None, **kw):
+    """Solve the symmetric vertical hop (``th = thd = 0``, both legs together).
+
+    Parameters
+    ----------
+    system
+        A model built by :func:`edubot_model`.
+    params
+        Parameter mapping or vector; needs ``k1 = k2`` (and ``B1 = B2`` when damped).
+    energy
+        Conservative model only (default :func:`default_energy`).
+    hd
+        Damped model: a guess of the touchdown rate; default: the sign change of
+        ``hd' - hd`` of the vertical return map nearest to -0.59 m/s, found on a
+        grid of touchdown rates from -0.05 to -3.5 m/s.
+    **kw
+        Passed to :func:`edubot_opt.orbit.coincident.solve_coincident`.
+
+    Returns
+    -------
+    CoincidentGait
+        Its ``one_sided()`` gives the one-sided Floquet analysis.
+
+    Raises
+    ------
+    GaitError
+        Not an EduBot model, ``k1 != k2`` or ``B1 != B2`` (then ``th = thd = 0``
+        is not invariant: the torque ``w cos th (F2 - F1)`` is ``w (B2 - B1) xd``
+        or ``w (k2 - k1) x`` in stance), or ``energy`` with the damped model.
+    GaitNotFoundError
+        Damped model without ``hd``: the vertical return map has no fixed point
+        on the grid (the message gives ``hd' - hd`` there).
+
+    Notes
+    -----
+    At ``k1 = k2 = 2000`` N/m: the ``edubot`` preset's vertical hop gains speed at
+    every bounce (``hd' - hd`` from -0.024 to -0.11 m/s between -0.05 and -3 m/s;
+    the energy added at maximum compression exceeds the dampers' loss) until the
+    body hits the ground: there is no symmetric hop. ``edubot-paper`` has
+    ``B2 = 2 B1``: the vertical motion is not invariant.
+    """
+    from edubot_opt.core.errors import GaitError, GaitNotFoundError
+    from edubot_opt.orbit.coincident import solve_coincident
+    from edubot_opt.sim.returnmap import ReturnMap
+    from edubot_opt.sim.simulate import SimOptions
+
+    variant = system.info.get("variant")
+    if system.info.get("family") != "edubot" or variant not in VARIANTS:
+        raise GaitError(f"the symmetric hop needs a model built by edubot_model, got {system.name}")
+    v = system.param_dict(
+        system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float))
+    pairs = [("k1", "k2")] + ([("B1", "B2")] if variant == "damped" else [])
+    for a, b in pairs:
+        if v[a] != v[b]:
+            raise GaitError(
+                f"no symmetric hop with {a} = {v[a]:g} != {b} = {v[b]:g}: on th = thd = 0 the "
+                f"torque w cos th (F2 - F1) is not zero in stance, so the vertical motion is "
+                "not invariant")
+    word = SYMMETRIC_HOP_WORDS[variant]
+    p = system.param_vector(v)
+    if variant == "conservative":
+        energy = default_energy(v) if energy is None else float(energy)
+        q = [hd_at_energy(system, v, 0.0, 0.0, energy), 0.0, 0.0]
+        return solve_coincident(system, p, word, q, energy=energy, **kw)
+    if energy is not None:
+        raise GaitError(f"energy = {energy!r} is only for the conservative model")
+    if hd is None:
+        P = ReturnMap(system, p, options=SimOptions(rtol=1e-10, atol=1e-12, t_max=5.0))
+        grid = -np.linspace(0.05, 3.5, 70)
+        gain = []
+        for h in grid:
+            r = P.evaluate([h, 0.0, 0.0])
+            gain.append(r.q[0] - h if r.success else math.nan)
+        gain = np.array(gain)
+        brackets = [i for i in range(len(grid) - 1)
+                    if np.isfinite(gain[i]) and np.isfinite(gain[i + 1])
+                    and gain[i] * gain[i + 1] <= 0]
+        if not brackets:
+            ok = np.isfinite(gain)
+            raise GaitNotFoundError(
+                f"no symmetric hop of {system.name}: the vertical return map has no fixed point "
+                f"for touchdown rates {grid[0]:g} to {grid[ok][-1]:g} m/s (hd' - hd from "
+                f"{np.min(gain[ok]):.3g} to {np.max(gain[ok]):.3g} m/s"
+                + ("" if ok.all() else f"; below {grid[ok][-1]:g} m/s no return") + ")")
+        zs = [grid[i] - gain[i] * (grid[i + 1] - grid[i]) / (gain[i + 1] - gain[i])
+              for i in brackets]
+        hd = float(min(zs, key=lambda z: abs(z + 0.59)))
+    return solve_coincident(system, p, word, [hd, 0.0, 0.0], **kw)

@@ -105,7 +105,7 @@ class CoincidentOptions:
     verify_rtol: float = 1e-12
     error_tol: float = 1e-8
     directions: int = 240
-    iterations: int = 400
+    iterations: int = 300
     neutral_tol: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -315,7 +315,9 @@ def solve_coincident(
             wt = w.copy()
             wt[free] += step * dx
             gt = np.asarray(f(wt, P)[0]).ravel()
-            if np.all(np.isfinite(gt)) and np.linalg.norm(gt) < n0:
+            with np.errstate(over="ignore"):  # a trial step far off may overflow: rejected
+                smaller = bool(np.all(np.isfinite(gt)) and np.linalg.norm(gt) < n0)
+            if smaller:
                 w, accepted = wt, True
                 break
             step /= 2
@@ -441,6 +443,9 @@ class OneSidedFloquet:
     verdict: StabilityVerdict
     message: str
     energy_level: bool
+    #: ``dq -> (order word, time gap)``: the order a perturbation of the section state
+    #: follows to first order, and its smallest event-time gap relative to ``|dq|``
+    classify: object = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
@@ -730,7 +735,7 @@ def one_sided_floquet(gait: CoincidentGait) -> OneSidedFloquet:
             dq = dq / nrm
         return float(np.mean(logs[len(logs) // 2:]))
 
-    n_it = max(8, n_dir // 8)  # exponents converge along the direction map: fewer starts
+    n_it = min(30, n_dir)  # exponents converge along the direction map: fewer starts
     starts = [dirs[i] / norm(dirs[i]) for i in range(0, n_dir, max(1, n_dir // n_it))]
     fwd = max(exponent(step_fwd, s) for s in starts)
     bwd = max(-exponent(step_bwd, s) for s in starts)
@@ -774,5 +779,9 @@ def one_sided_floquet(gait: CoincidentGait) -> OneSidedFloquet:
               if common else "") + f"): {verdict.value}; quadratic-norm bound {qb:.4g} "
            f"({'< 1: stable under any switching' if qb < 1 else '>= 1: inconclusive'}), "
            f"largest rho(J_a J_b)^(1/2) over occurring orders {pr:.4g}")
+    def classify(dq):
+        o, gap = _classify(lin, np.asarray(dq, float))
+        return _word(o), gap
+
     return OneSidedFloquet(tuple(one), tuple(exps), tuple(common), qb, pr, verdict, msg,
-                           energy_level)
+                           energy_level, classify)
