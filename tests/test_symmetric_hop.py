@@ -208,6 +208,10 @@ def test_damped_hop_verdict(damped_hop):
     assert abs(fl.growth_exponent - math.log(roll)) < 1e-6
     assert fl.quadratic_bound >= roll - 1e-6
     assert abs(sum(o.fraction for o in fl.orders) - 1) < 1e-12
+    # four boundary planes through the heave axis (touchdown th = 0; maximum compression,
+    # liftoff and the landing leg from the linearised roll): eight cones, the thinnest
+    # about 0.45 deg wide in the (th, thd) plane
+    assert len(fl.occurring) == 8
 
 
 # ---------------------------------------------------------------- conservative, E0
@@ -230,6 +234,8 @@ def test_conservative_hop(conservative_hop):
         l1, l2 = o.multipliers
         assert abs(l1 * l2 - 1) < 1e-9
         assert abs(o.jacobian[0, 0] - 1) < 1e-9  # the energy multiplier
+    # three boundary lines on the energy level (touchdown, liftoff, landing leg): six cones
+    assert len(fl.occurring) == 6
     # a real pair l, 1/l with l > 1: hyperbolic, unstable
     assert fl.verdict is StabilityVerdict.UNSTABLE
     assert abs(fl.growth_exponent - math.log(abs(fl.orders[0].multipliers[0]))) < 1e-6

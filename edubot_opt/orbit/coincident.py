@@ -94,8 +94,10 @@ class CoincidentOptions:
     error_tol
         Largest accepted distance between the BVP's and the simulation's section state.
     directions, iterations
-        Directions and iterations of the piecewise-linear map used for its
-        growth exponents (each direction: the mean log growth over the second half).
+        Sampled directions (uniform on the unit circle or sphere) that locate the
+        cones of the orders; the growth exponents iterate the piecewise-linear
+        map ``iterations`` times from 30 of them (each: the mean log growth over
+        the second half).
     neutral_tol
         Exponents within this of 0 count as neutral.
     """
@@ -104,7 +106,7 @@ class CoincidentOptions:
     max_iter: int = 40
     verify_rtol: float = 1e-12
     error_tol: float = 1e-8
-    directions: int = 240
+    directions: int = 20000
     iterations: int = 300
     neutral_tol: float = 1e-3
 
