@@ -659,10 +659,14 @@ def edubot_symmetric_hop(system: HybridSystem, params, energy: float | None = No
     Notes
     -----
     At ``k1 = k2 = 2000`` N/m: the ``edubot`` preset's vertical hop gains speed at
-    every bounce (``hd' - hd`` from -0.024 to -0.11 m/s between -0.05 and -3 m/s;
+    every bounce (``hd' - hd`` from -0.044 to -0.113 m/s between -0.05 and -3.5 m/s;
     the energy added at maximum compression exceeds the dampers' loss) until the
     body hits the ground: there is no symmetric hop. ``edubot-paper`` has
-    ``B2 = 2 B1``: the vertical motion is not invariant.
+    ``B2 = 2 B1``: the vertical motion is not invariant. With ``B1 = B2 = 10``
+    (otherwise ``edubot``) the hop exists at ``hd = -0.85549166`` m/s (half-stride
+    0.2712 s); multipliers ``4.6412, 0.9388`` (heave), ``0.2823`` in every order of
+    the coincident events: unstable in roll. Conservative at ``E0``: ``hd = -0.59``,
+    0.2361 s, roll multipliers ``2.7968, 0.3576`` in every order: unstable.
     """
     from edubot_opt.core.errors import GaitError, GaitNotFoundError
     from edubot_opt.orbit.coincident import solve_coincident
