@@ -214,15 +214,16 @@ def confirm_by_simulation(
     opts = options or SimOptions(rtol=1e-12, atol=1e-14, t_max=max(5.0, 10.0 * sol.period))
     P = ReturnMap(sol.system, sol.params, mirrored=fl.mirrored, options=opts)
     q0 = np.asarray(sol.q0, float)
+    n_hs = sol.half_strides  # one return of a period-n gait is its n-half-stride map
     if noise is None:
-        r0 = P.evaluate(q0)
+        r0 = P.evaluate(q0, crossings=n_hs)
         offset = float(np.linalg.norm(r0.q - q0)) if r0.success else math.inf
         noise = max(1e-9, 100.0 * offset)
     q = q0 + amplitude * direction
     dist = [float(np.linalg.norm(q - q0))]
     stop = f"{half_strides} returns"
     for _ in range(half_strides):
-        r = P.evaluate(q)
+        r = P.evaluate(q, crossings=n_hs)
         if not r.success:
             stop = f"no return after {len(dist) - 1} returns ({r.message})"
             break
@@ -372,12 +373,17 @@ def _mult_rows(mults) -> list[list[str]]:
 
 def _stability_lines(sol, fl) -> list[str]:
     per = "half-stride" if fl.mirrored else "period"
+    if sol.half_strides > 1:
+        per = f"period ({sol.half_strides} half-strides)"
     hdr = ["#", "re", "im", "modulus", "argument [rad]", "argument [deg]"]
     lines = [f"Non-trivial multipliers per {per} (from saltation matrices and the BVP "
              "flow sensitivities):", ""]
     lines += _table(hdr, _mult_rows(fl.multipliers))
     if fl.mirrored:
-        lines += ["", "Full stride (two mirrored half-strides, the squares):", ""]
+        n2 = 2 * sol.half_strides
+        what = "Full stride (two mirrored half-strides" if n2 == 2 else \
+            f"Whole physical period ({n2} half-strides: twice the mirrored period"
+        lines += ["", f"{what}, the squares):", ""]
         lines += _table(hdr, _mult_rows(fl.full_stride))
     n_out = int(np.sum(np.abs(fl.multipliers) >= 1.0))
     verdict = ("**stable**: every non-trivial multiplier lies strictly inside the unit circle"
@@ -492,11 +498,16 @@ def stability_report(
         return "\n".join(lines)
     fl = sol.floquet()
     per = "half-stride (mirrored)" if fl.mirrored else "period"
+    if sol.half_strides > 1:
+        per = f"period ({sol.half_strides} half-strides{', mirrored' if fl.mirrored else ''})"
     lines += ["## Touchdown state", "", *_touchdown_lines(sol), ""]
     lines += ["## Event sequence", "", *_sequence_lines(sol), ""]
-    lines += ["## Period", "", f"- {per}: {_fmt(sol.period)} s"]
+    lines += ["## Period", "", f"- {per}: {_fmt(sol.period)} s",
+              f"- half-strides: {sol.half_strides}"]
     if fl.mirrored:
-        lines.append(f"- full stride: {_fmt(2 * sol.period)} s")
+        full = "full stride" if sol.half_strides == 1 else \
+            f"whole physical period ({2 * sol.half_strides} half-strides)"
+        lines.append(f"- {full}: {_fmt(2 * sol.period)} s")
     lines += ["", "## Stability", "", *_stability_lines(sol, fl), ""]
     lines += ["## Accuracy and admissibility", "", *_accuracy_lines(sol), ""]
     if confirm is not False:

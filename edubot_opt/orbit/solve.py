@@ -198,7 +198,8 @@ class GaitSolution:
     durations, event_times
         Segment durations; times of the scheduled events after ``e_0``.
     period
-        Sum of the durations (a half-stride for a mirrored gait).
+        Sum of the durations: the whole orbit of :attr:`half_strides` half-strides
+        (one half-stride for a mirrored period-one gait).
     residual
         Largest constraint violation.
     error_estimate
@@ -252,6 +253,31 @@ class GaitSolution:
         return np.cumsum(self.durations)
 
     @property
+    def half_strides(self) -> int:
+        """Section crossings of the orbit after its start: the period ``n`` in half-strides."""
+        sec = self.system.require_section()
+        return sum((t.source, t.name) in sec.transitions for t in self.bvp.schedule.transitions[1:])
+
+    def touchdowns(self) -> list[dict]:
+        """Every section state of the orbit (pre-event, physical frame), the start first.
+
+        Each entry: ``event``, ``mode`` (before the event), ``time`` and the state by name.
+        """
+        sec = self.system.require_section()
+        sch = self.bvp.schedule
+        P = self.bvp.nlp_params(self.params, self.energy if self.bvp.energy else None)
+        ends = np.asarray(self.bvp.ends(self.w, P)).T
+        times = [0.0, *map(float, self.event_times)]
+        out = []
+        for j, tr in enumerate(sch.transitions[:-1]):
+            if (tr.source, tr.name) in sec.transitions:
+                x = self.z0 if j == 0 else ends[j - 1]
+                out.append({"event": tr.name, "mode": tr.source, "time": times[j],
+                            **{n: float(v) for n, v in zip(self.system.state_names, x,
+                                                           strict=True)}})
+        return out
+
+    @property
     def converged(self) -> bool:
         """IPOPT converged and the residual is within tolerance (admissible or not)."""
         return ipopt_converged(self.ipopt_status) and self.residual <= self.bvp_tol
@@ -293,6 +319,8 @@ class GaitSolution:
             "durations": [float(t) for t in self.durations],
             "event_times": [float(t) for t in self.event_times],
             "period": float(self.period),
+            "half_strides": int(self.half_strides),
+            "touchdowns": self.touchdowns(),
             "residual": float(self.residual),
             "error_estimate": float(self.error_estimate),
             "admissible": bool(self.admissible),

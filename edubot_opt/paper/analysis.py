@@ -42,6 +42,7 @@ from edubot_opt.core.errors import EdubotOptError, ModelError, NoReturnError
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.model.presets import get_preset
 from edubot_opt.orbit.gaits import discover, solve_gait
+from edubot_opt.orbit.periodic import settled_period
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions, SimStatus, simulate
@@ -466,19 +467,6 @@ class Settling:
     period: int | None
     reason: str
     lands_first: str = ""
-
-
-def settled_period(states: np.ndarray, tol: float, window: int = 5,
-                   max_period: int = 4) -> int | None:
-    """Smallest period ``p`` of the last ``window`` rows of ``states`` to ``tol`` (or None)."""
-    z = np.asarray(states, float)
-    for p in range(1, max_period + 1):
-        if len(z) < window + p:
-            return None
-        d = np.linalg.norm(z[-window:] - z[-window - p:len(z) - p], axis=1)
-        if np.all(np.isfinite(d)) and float(np.max(d)) <= tol:
-            return p
-    return None
 
 
 def classify_settling(touchdown_states, fixed_points: Mapping[str, Sequence[float]],
