@@ -117,7 +117,7 @@ def finite_float(text: str) -> float:
 
 # Options whose value may start with '-' (a negative number): argparse would
 # take '--init -0.05,-0.59,0' for two options, so such pairs are glued with '='.
-_NEGATIVE_OK = ("--init",)
+_NEGATIVE_OK = ("--init", "--seed")
 _NUMBERISH = re.compile(r"^-[0-9.]")
 
 

@@ -1,10 +1,21 @@
-"""``edubot-opt fixed-point``: solve a named gait and report its stability."""
+"""``edubot-opt fixed-point``: solve a named gait (or a period-n orbit) and report its stability.
+
+Named gaits are period-one gaits found by the model's own search (``--seed``
+starts it from a state). ``--settle`` simulates from ``--init``, detects the
+period ``n`` (in half-strides) of the orbit the simulation settles onto and
+solves the ``n``-half-stride BVP over the observed word; ``--period N``
+(optionally with ``--sequence WORD``) poses one directly
+(:mod:`edubot_opt.orbit.periodic`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import NamedTuple
+
+import numpy as np
 
 from edubot_opt.cli.common import (
     EXIT_OK,
@@ -18,10 +29,11 @@ from edubot_opt.cli.common import (
     one_line,
     params_lines,
     positive_float,
+    positive_int,
     print_json,
     units_json,
 )
-from edubot_opt.cli.simulate import spring_role
+from edubot_opt.cli.simulate import _init_state, _start, spring_role
 from edubot_opt.core.errors import (
     GaitError,
     GaitNotFoundError,
@@ -29,6 +41,7 @@ from edubot_opt.core.errors import (
     NoReturnError,
     OptionError,
     ParameterError,
+    StateError,
 )
 from edubot_opt.core.files import write_text_atomic
 from edubot_opt.core.jsonio import multiplier_record, multipliers_json
@@ -39,15 +52,18 @@ __all__ = ["add_parser", "cmd_fixed_point", "solve_named_gait", "gait_names", "E
 EXIT_CODES_TEXT = """\
 exit codes:
   0  every requested gait was found: converged, within tolerance and admissible
-  2  usage error: bad option, parameter value, gait name or event sequence
-     (one line on stderr)
-  3  a requested gait was not found or is inadmissible (the failure and its evidence
-     are still printed, and written to --report)
+  2  usage error: bad option, parameter value, gait name or event sequence, or a
+     --sequence whose half-strides differ from --period (one line on stderr)
+  3  a requested gait was not found or is inadmissible, or --settle found no period
+     (the failure and its evidence are still printed, and written to --report)
   130  interrupted (Ctrl-C)"""
+
+#: --settle: half-strides simulated, and the largest period tried
+SETTLE_TOUCHDOWNS, MAX_PERIOD = 400, 8
 
 #: units of the gait quantities in the ``--json`` outputs (beside states and parameters)
 UNITS = {"period": "s", "durations": "s", "energy": "J", "multipliers": "",
-         "spectral_radius": ""}
+         "spectral_radius": "", "half_strides": ""}
 
 
 def gait_names(setup: ModelSetup) -> list[str]:
@@ -134,6 +150,45 @@ def add_parser(sub) -> None:
         "word runs TD1 ... TD2, a suppressed one TD2 ... TD1",
     )
     fp.add_argument(
+        "--seed", type=_init_state, default=None, metavar="HD,TH,THD",
+        help="start the named gait's search from this section state instead of the model's "
+        "seeds: EduBot vertical rate (m/s), roll angle (rad), roll rate (rad/s) of a "
+        "touchdown (the chart order; note --init's TH,HD,THD); other models the section "
+        "chart coordinates. The word is --sequence, else the one the simulation follows, "
+        "else the gait's registered one",
+    )
+    per = fp.add_argument_group(
+        "period-n orbits",
+        "orbits that repeat after N half-strides (section crossings): closing with the mirror "
+        "S^N (S x_end = z0 for odd N, x_end = z0 for even N); their period is the whole "
+        "N-half-stride orbit and their multipliers those of the N-half-stride map")
+    per.add_argument(
+        "--settle", action="store_true",
+        help="simulate from --init, detect the period N of the orbit the simulation settles "
+        "onto (with or without the mirror) and solve the N-half-stride BVP over the observed "
+        "word",
+    )
+    per.add_argument(
+        "--period", type=positive_int, default=None, metavar="N",
+        help="pose the N-half-stride BVP from --init directly, over --sequence or the word "
+        "the simulation from --init follows",
+    )
+    per.add_argument(
+        "--init", type=_init_state, default=None, metavar="TH,HD,THD",
+        help="start of --settle and --period: EduBot roll angle (rad), vertical rate (m/s), "
+        "roll rate (rad/s) of a touchdown, as in 'simulate' (default: the static tilt th0, "
+        "hd = -0.59 m/s, thd = 0); other models the section chart coordinates",
+    )
+    per.add_argument(
+        "--touchdowns", type=positive_int, default=None, metavar="N",
+        help="--settle: half-strides simulated before the period is read off (default "
+        f"{SETTLE_TOUCHDOWNS})",
+    )
+    per.add_argument(
+        "--max-period", type=positive_int, default=None, metavar="N",
+        help=f"--settle: largest period tried, in half-strides (default {MAX_PERIOD})",
+    )
+    fp.add_argument(
         "--report", default=None, metavar="FILE.md",
         help="write the Markdown stability report to FILE.md (atomically)",
     )
@@ -148,18 +203,74 @@ class _GaitRun(NamedTuple):
     sol: object
     message: str
     confirmation: object
+    detection: object = None  #: the :class:`PeriodDetection` of ``--settle``
 
     @property
     def found(self) -> bool:
         return self.sol is not None and bool(self.sol.success)
 
 
-def _solve(setup: ModelSetup, gait: str, energy, sequence, tell) -> _GaitRun:
+def _chart_state(setup: ModelSetup, values, option: str) -> np.ndarray:
+    """Chart coordinates given on the command line, after checking their number."""
+    names = setup.system.require_section().chart_names
+    if len(values) != len(names):
+        raise StateError(f"{option}: expected {len(names)} comma-separated finite numbers "
+                         f"{','.join(n.upper() for n in names)}, got {len(values)}")
+    return np.asarray(values, float)
+
+
+def solve_seeded_gait(setup: ModelSetup, gait: str, seed, energy: float | None = None,
+                      sequence=None):
+    """Solve a named gait from the section state ``seed`` (chart coordinates).
+
+    The words tried: ``sequence``; else the one the simulation from ``seed``
+    follows, then the gait's registered word. A solution counts when its first
+    event is the registered word's (EduBot: the gait lands first on its spring).
+
+    Raises
+    ------
+    GaitNotFoundError
+        When no attempt produced a BVP solution at all.
+    """
+    from dataclasses import replace
+
+    from edubot_opt.orbit.gaits import solve_gait
+
+    named = setup.entry.gaits[gait]
+    registered = named.sequence.split() if named.sequence else None
+    words = [sequence] if sequence is not None else [None, named.sequence]
+    tried, failed = [], []
+    for word in dict.fromkeys(words):
+        what = f"from the seed {np.asarray(seed).tolist()} with {word or 'the simulated word'}"
+        try:
+            sol = solve_gait(setup.system, setup.p, seed, sequence=word, energy=energy)
+        except (ModelError, NoReturnError) as exc:
+            tried.append(f"{what}: {one_line(exc)}")
+            continue
+        if sol.success and (registered is None or sol.sequence[0] == registered[0]):
+            return sol
+        if sol.success:
+            tried.append(f"{what}: a gait {' '.join(sol.sequence)} whose first event "
+                         f"{sol.sequence[0]} is not the {gait} gait's {registered[0]}")
+            sol = replace(sol, success=False)
+        else:
+            tried.append(f"{what}: {sol.message}")
+        failed.append(sol)
+    msg = f"no {gait} gait found " + "; ".join(tried)
+    if not failed:
+        raise GaitNotFoundError(msg)
+    return replace(failed[0], success=False, message=msg)
+
+
+def _solve(setup: ModelSetup, gait: str, energy, sequence, tell, seed=None) -> _GaitRun:
     from edubot_opt.io.report import confirm_by_simulation
 
     tell(f"solving the {gait} gait ...")
     try:
-        sol = solve_named_gait(setup, gait, energy, sequence)
+        if seed is not None:
+            sol = solve_seeded_gait(setup, gait, seed, energy, sequence)
+        else:
+            sol = solve_named_gait(setup, gait, energy, sequence)
     except GaitNotFoundError as exc:
         return _GaitRun(gait, None, one_line(exc), None)
     except (ModelError, NoReturnError) as exc:
@@ -174,11 +285,68 @@ def _solve(setup: ModelSetup, gait: str, energy, sequence, tell) -> _GaitRun:
     return _GaitRun(gait, sol, sol.message, conf)
 
 
+def _check_period_options(setup: ModelSetup, args: argparse.Namespace) -> None:
+    """Usage errors of --settle / --period (one line, exit 2) before anything is solved."""
+    from edubot_opt.orbit.periodic import period_closing, word_half_strides
+    from edubot_opt.orbit.transcription import Schedule
+
+    if args.settle and args.period is not None:
+        raise OptionError("--settle detects the period and --period N imposes it: give one of "
+                          "them")
+    if args.gait is not None or args.seed is not None:
+        raise OptionError(f"{'--gait' if args.gait is not None else '--seed'} belongs to the "
+                          "named-gait search; --settle and --period pose a period-n orbit from "
+                          "--init instead: give one or the other")
+    if args.sequence is not None and args.period is None:
+        raise OptionError("--settle reads the word off the simulation; to impose --sequence, "
+                          "give its period with --period N")
+    if args.sequence is not None:
+        n = word_half_strides(setup.system, args.sequence)  # ModelError: impossible event
+        if n != args.period:
+            raise GaitError(f"--sequence {args.sequence!r} has {n} half-stride"
+                            f"{'s' if n != 1 else ''} (section events after its first), "
+                            f"--period says {args.period}")
+        Schedule.from_sequence(setup.system, args.sequence,
+                               period_closing(setup.system, args.period))  # does it close?
+
+
+def solve_period_gait(setup: ModelSetup, args: argparse.Namespace, energy, tell) -> _GaitRun:
+    """The run of ``--settle`` or ``--period``: detect or take ``n``, then solve the BVP."""
+    from edubot_opt.io.report import confirm_by_simulation
+    from edubot_opt.orbit.periodic import detect_period, solve_period_n
+
+    _, x0 = _start(setup, args.init)
+    q = np.asarray(setup.system.function("chart")(x0, setup.p)).ravel()
+    det, closing, sequence = None, None, args.sequence
+    n = args.period
+    if args.settle:
+        touchdowns = args.touchdowns or SETTLE_TOUCHDOWNS
+        tell(f"settling: simulating {touchdowns} half-strides ...")
+        det = detect_period(setup.system, setup.p, q, touchdowns=touchdowns,
+                            max_period=args.max_period or MAX_PERIOD)
+        if not det.success:
+            return _GaitRun("settled", None, det.message, None, det)
+        n, q, sequence, closing = det.half_strides, det.q, det.sequence, det.closing
+    label = f"period-{n}"
+    tell(f"solving the {n}-half-stride BVP ...")
+    try:
+        sol = solve_period_n(setup.system, setup.p, q, n, sequence=sequence, closing=closing,
+                             energy=energy)
+    except (ModelError, NoReturnError) as exc:
+        return _GaitRun(label, None, one_line(exc), None, det)
+    conf = None
+    if sol.success:
+        tell(f"confirming the {label} orbit by simulation ...")
+        conf = confirm_by_simulation(sol)
+    return _GaitRun(label, sol, sol.message, conf, det)
+
+
 def _gait_json(setup: ModelSetup, run: _GaitRun) -> dict:
     """The ``--json`` object of one gait."""
     sol = run.sol
-    keys = ("touchdown", "sequence", "durations", "period", "multipliers", "spectral_radius",
-            "stable", "residual", "error_estimate", "admissible", "success", "message")
+    keys = ("touchdown", "sequence", "durations", "period", "half_strides", "touchdowns",
+            "multipliers", "spectral_radius", "stable", "residual", "error_estimate",
+            "admissible", "success", "message")
     out: dict = dict.fromkeys(keys)
     if sol is not None:
         d = sol.to_dict()
@@ -203,8 +371,17 @@ def _gait_json(setup: ModelSetup, run: _GaitRun) -> dict:
         "overrides": setup.overrides,
         "model": model_json(setup),
     })
+    if sol is not None:
+        out["closing"] = sol.bvp.options.closing
+    det = run.detection
+    if det is not None:
+        out["settling"] = {"success": bool(det.success), "status": det.status.value,
+                           "message": det.message, "half_strides": det.half_strides,
+                           "closing": det.closing, "distance": det.distance,
+                           "touchdowns_simulated": max(len(det.touchdowns) - 1, 0)}
     if sol is None:
         out["multipliers"] = []
+        out["touchdowns"] = []
         out["parameters"] = setup.params
     return out
 
@@ -213,6 +390,8 @@ def _print_gait(run: _GaitRun, params: dict[str, float]) -> None:
     sol = run.sol
     if not run.found:
         print(f"{run.gait} gait: NOT FOUND")
+        if run.detection is not None and not run.detection.success:
+            print(f"  settling  {run.detection.message}")
         if sol is not None:
             print(f"  closest attempt  {' '.join(sol.sequence)}: IPOPT {sol.ipopt_status}, "
                   f"residual {sol.residual:.3g}, admissibility: {sol.admissibility.message}")
@@ -227,7 +406,9 @@ def _print_gait(run: _GaitRun, params: dict[str, float]) -> None:
     role = spring_role(spring, params)
     leg = (f"leg {first['leg']}, spring {spring}{' (' + role + ')' if role else ''}"
            if "leg" in first else sol.sequence[0])
-    per = "half-stride" if fl.mirrored else "period"
+    n = sol.half_strides
+    per = "half-stride" if fl.mirrored and n == 1 else "period"
+    whole = f"period, {n} half-strides" if n > 1 else per
     mults = ", ".join(
         f"{m.real:.8f}" if abs(m.imag) < 1e-14 else f"{m.real:.8f}{m.imag:+.8f}i"
         for m in map(complex, fl.multipliers)
@@ -237,14 +418,24 @@ def _print_gait(run: _GaitRun, params: dict[str, float]) -> None:
     print(f"{run.gait} gait: found ({sol.message})")
     print(f"  touchdown    {z}")
     print(f"  sequence     {' '.join(sol.sequence)} ({first_what}: {leg})")
-    print(f"  period       {sol.period:.10f} s ({per})")
-    print(f"  multipliers  {mults} (moduli {mods}; per {per})")
+    print(f"  period       {sol.period:.10f} s ({whole})")
+    if n > 1 or run.detection is not None:
+        how = ("with the mirror, S x_end = z0" if fl.mirrored else "x_end = z0")
+        print(f"  half-strides {n} (closing {how})")
+        for k, td in enumerate(sol.touchdowns()):
+            zk = ", ".join(f"{nm} = {td[nm]:.8f}" for nm in system.state_names)
+            print(f"  touchdown {k:<2} t = {td['time']:.6f} s, {td['event']}: {zk}")
+    if run.detection is not None:
+        print(f"  settling     {run.detection.message}")
+    print(f"  multipliers  {mults} (moduli {mods}; per {whole})")
     print(f"  stability    spectral radius {fl.spectral_radius:.8f}: "
           f"{'stable' if fl.stable else 'UNSTABLE'}")
     print(f"  accuracy     residual {sol.residual:.3g}, error estimate {sol.error_estimate:.3g}, "
           f"{'admissible' if sol.admissible else 'inadmissible'}")
     c = run.confirmation
-    if c is not None:
+    if c is not None and not math.isfinite(c.observed):
+        print(f"  simulation   {c.message}")
+    elif c is not None:
         print(f"  simulation   growth {c.observed:.6f} per return vs |leading multiplier| "
               f"{c.predicted:.6f}: {'confirmed' if c.agree else 'NOT confirmed'}")
 
@@ -275,10 +466,29 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
     """``edubot-opt fixed-point``: solve a named gait and report its stability."""
     setup = model_from_args(args)
     edubot = setup.is_edubot
-    gait = check_gait(setup, args.gait, ("both",) if edubot else ())
-    gaits = tuple(gait_names(setup)) if gait == "both" else (gait,)
-    energy = gait_energy(setup, gaits[0], args.energy)
-    if args.sequence is not None:
+    periodic = args.settle or args.period is not None
+    if periodic:
+        _check_period_options(setup, args)
+        names = gait_names(setup)
+        gaits: tuple[str, ...] = ()
+        energy = gait_energy(setup, names[0], args.energy) if names else args.energy
+    else:
+        for opt, given in (("--init", args.init is not None),
+                           ("--touchdowns", args.touchdowns is not None),
+                           ("--max-period", args.max_period is not None)):
+            if given:
+                raise OptionError(f"{opt} belongs to --settle or --period (the named-gait "
+                                  "search starts from the model's seeds or --seed)")
+        gait = check_gait(setup, args.gait, ("both",) if edubot else ())
+        gaits = tuple(gait_names(setup)) if gait == "both" else (gait,)
+        energy = gait_energy(setup, gaits[0], args.energy)
+    seed = None
+    if args.seed is not None:
+        if len(gaits) != 1:
+            raise OptionError("--seed starts one gait's search (--gait dominant or --gait "
+                              "suppressed), not --gait both")
+        seed = _chart_state(setup, args.seed, "--seed")
+    if args.sequence is not None and not periodic:
         if len(gaits) != 1:
             raise GaitError("--sequence needs one gait (--gait dominant or --gait suppressed), "
                             "not --gait both")
@@ -295,7 +505,11 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
         if verbose:
             print(f"{PROG}: {text}", file=sys.stderr, flush=True)
 
-    runs = [_solve(setup, g, energy, args.sequence, tell) for g in gaits]
+    if periodic:
+        runs = [solve_period_gait(setup, args, energy, tell)]
+        gaits = (runs[0].gait,)
+    else:
+        runs = [_solve(setup, g, energy, args.sequence, tell, seed) for g in gaits]
 
     if args.report:
         name = setup.system.name
