@@ -247,6 +247,10 @@ def detect_period(
         return PeriodDetection(False, f"the simulation stopped after {max(len(ev) - 1, 0)} "
                                f"half-strides: {sim.message}", None, None, math.nan, empty, (),
                                Q, sim, stopped=True)
+    if len(X) < window + 1:
+        return PeriodDetection(False, f"too few touchdowns to detect a period: {len(ev) - 1} "
+                               f"simulated, a window of {window} needs at least {window + 1}",
+                               None, None, math.nan, empty, (), Q, sim)
     best = (math.inf, None, None)
     for n in range(1, max_period + 1):
         if len(X) < window + n:
