@@ -16,6 +16,7 @@ from cli_helpers import assert_usage_error, run
 
 from edubot_opt.continuation import ContinuationOptions, continue_gait
 from edubot_opt.core.errors import ModelError
+from edubot_opt.io.report import confirm_by_simulation
 from edubot_opt.model.presets import get_preset
 from edubot_opt.orbit.gaits import solve_gait
 from edubot_opt.orbit.periodic import (
@@ -188,6 +189,28 @@ def test_period_one_equals_the_ordinary_fixed_point_and_period_two_its_double(da
     # the two-fold simulator map (without the mirror) has it as a fixed point
     F = n_fold(damped, two.params, 2, mirrored=False)
     assert np.max(np.abs(F(two.q0) - two.q0)) < 1e-9
+    # the report names the half-strides; the simulated confirmation iterates the two-fold
+    # map, whose growth is the squared leading multiplier (0.308), not the half-stride's
+    text = two.report(confirm=False)
+    assert "- half-strides: 2" in text and "per period (2 half-strides)" in text
+    conf = confirm_by_simulation(two)
+    assert conf.agree, conf.message
+    assert conf.observed == pytest.approx(abs(ref.floquet().leading) ** 2, rel=1e-3)
+
+
+def test_a_model_without_mirror_settles_periodically():
+    """The rimless wheel (no symmetry) settles onto its closed-form period-one gait."""
+    from edubot_opt_problems.rimless_wheel import fixed_point_pre, rimless_wheel_model
+
+    system = rimless_wheel_model()
+    v = get_preset("rimless-wheel").resolve()
+    det = detect_period(system, v, [1.3], touchdowns=50)  # chart: the pre-collision rate
+    assert det.success, det.message
+    assert (det.half_strides, det.closing, det.mirrored) == (1, "periodic", False)
+    assert period_closing(system, 3) == "periodic"
+    sol = solve_period_n(system, v, det.q, 1)
+    assert sol.success, sol.message
+    assert sol.q0[0] == pytest.approx(fixed_point_pre(v), abs=1e-10)
 
 
 def test_a_period_two_orbit_continues(damped):

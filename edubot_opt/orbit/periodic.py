@@ -270,11 +270,12 @@ def detect_period(
 
 def _settled(system, p, ev, n, mirror, d, Q, sim) -> PeriodDetection:
     sec = system.require_section()
-    chart, sym = system.function("chart"), system.function("symmetry")
+    chart = system.function("chart")
     starts = []
     for e in ev[len(ev) - 1 - n:len(ev) - 1]:  # the touchdowns of the last observed period
         x = e.state_before
         if e.mode_before != sec.pre_mode:
+            sym = system.function("symmetry")
             # the mirror image of an orbit is an orbit: start it in the section's pre-mode
             x = np.asarray(sym(x, p)).ravel()
         starts.append(np.asarray(chart(x, p)).ravel())
