@@ -204,7 +204,7 @@ def test_a_model_without_mirror_settles_periodically():
 
     system = rimless_wheel_model()
     v = get_preset("rimless-wheel").resolve()
-    det = detect_period(system, v, [1.3], touchdowns=50)  # chart: the pre-collision rate
+    det = detect_period(system, v, [1.7], touchdowns=50)  # chart: the pre-collision rate
     assert det.success, det.message
     assert (det.half_strides, det.closing, det.mirrored) == (1, "periodic", False)
     assert period_closing(system, 3) == "periodic"
