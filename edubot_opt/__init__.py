@@ -50,6 +50,8 @@ _LAZY = {
     "ReturnMap": "edubot_opt.sim.returnmap",
     "ReturnResult": "edubot_opt.sim.returnmap",
     "solve_gait": "edubot_opt.orbit.gaits",
+    "detect_period": "edubot_opt.orbit.periodic",
+    "solve_period_n": "edubot_opt.orbit.periodic",
     "GaitSolver": "edubot_opt.orbit.solve",
     "GaitSolution": "edubot_opt.orbit.solve",
     "SolveOptions": "edubot_opt.orbit.solve",
