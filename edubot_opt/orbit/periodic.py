@@ -181,10 +181,12 @@ def _repeat_distance(system, p, X, modes, n: int, window: int, mirror: bool) -> 
             m_prev = sec.symmetry.mode_map.get(m_prev)
         if m_prev != modes[k]:
             return math.inf
-        d = np.linalg.norm(np.asarray(chart(X[k], p)).ravel()
-                           - np.asarray(chart(x_prev, p)).ravel())
-        worst = max(worst, float(d))
-    return worst if math.isfinite(worst) else math.inf
+        d = float(np.linalg.norm(np.asarray(chart(X[k], p)).ravel()
+                                 - np.asarray(chart(x_prev, p)).ravel()))
+        if not math.isfinite(d):
+            return math.inf
+        worst = max(worst, d)
+    return worst
 
 
 def detect_period(
