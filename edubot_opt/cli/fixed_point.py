@@ -142,7 +142,7 @@ def add_parser(sub) -> None:
     fp.add_argument(
         "--energy", type=positive_float, default=None, metavar="E",
         help="conservative models: energy of the gait in J (EduBot default E0 = M g l0 + "
-        "M 0.59^2/2)",
+        "M 0.59^2/2; with --settle or --period the energy of the --init state)",
     )
     fp.add_argument(
         "--sequence", default=None, metavar="WORD",
@@ -472,6 +472,11 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
         names = gait_names(setup)
         gaits: tuple[str, ...] = ()
         energy = gait_energy(setup, names[0], args.energy) if names else args.energy
+        if energy is not None and args.energy is None:
+            # a conservative orbit keeps the energy of its start, not the named gaits' default
+            _, x0 = _start(setup, args.init)
+            pre = setup.system.require_section().pre_mode
+            energy = float(setup.system.output(pre, "E")(x0, setup.p))
     else:
         for opt, given in (("--init", args.init is not None),
                            ("--touchdowns", args.touchdowns is not None),
@@ -537,7 +542,8 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
         for line in params_lines(setup):
             print(line)
         if energy is not None:
-            default = (" (default E0 = M g l0 + M 0.59^2/2)" if edubot else " (default)")
+            default = (" (of the start state)" if periodic else
+                       " (default E0 = M g l0 + M 0.59^2/2)" if edubot else " (default)")
             print(f"energy  {energy:.10g} J" + ("" if args.energy is not None else default))
         for run in runs:
             _print_gait(run, setup.params)
