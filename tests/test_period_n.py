@@ -301,3 +301,20 @@ def test_cli_seed_starts_the_named_gait_search(capsys):
                          "--sequence", "TD2 TD1 MC1 MC2 LO2 LO1 TD1")
     assert code == 3, err
     assert "suppressed gait: NOT FOUND" in out
+
+
+def test_cli_period_on_the_conservative_model_keeps_the_start_energy(capsys):
+    """A conservative orbit is posed at the energy of its --init state, not at E0."""
+    from edubot_opt_problems.edubot import default_energy, edubot_model, touchdown_state
+
+    code, out, err = run(capsys, "fixed-point", "--model", "conservative", "--period", "1",
+                         "--init", "0.105,-0.4235,-1.366", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    system = edubot_model("conservative")
+    p = system.param_vector(get_preset("edubot").resolve())
+    x0 = touchdown_state(system, p, -0.4235, 0.105, -1.366)
+    e0 = float(system.output(system.require_section().pre_mode, "E")(x0, p))
+    assert d["energy"] == pytest.approx(e0, abs=1e-12)
+    assert abs(e0 - default_energy(system.param_dict(p))) > 1e-4
+    assert d["half_strides"] == 1 and d["sequence"][0] == "TD1"
