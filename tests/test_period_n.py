@@ -282,6 +282,7 @@ def test_cli_settle_reports_the_period_it_found(capsys):
     (["--init", "0,-0.59,0"], ["--init belongs to --settle or --period"]),
     (["--seed", "1,2"], ["--seed", "HD,TH,THD"]),
     (["--period", "0"], ["--period"]),
+    (["--period", "2", "--touchdowns", "50"], ["--touchdowns belongs to --settle"]),
 ])
 def test_cli_inconsistent_period_options_are_one_line_usage_errors(capsys, argv, fragments):
     assert_usage_error(*run(capsys, "fixed-point", "--preset", "edubot-paper", *argv),

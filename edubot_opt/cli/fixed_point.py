@@ -297,6 +297,10 @@ def _check_period_options(setup: ModelSetup, args: argparse.Namespace) -> None:
         raise OptionError(f"{'--gait' if args.gait is not None else '--seed'} belongs to the "
                           "named-gait search; --settle and --period pose a period-n orbit from "
                           "--init instead: give one or the other")
+    for opt, given in (("--touchdowns", args.touchdowns), ("--max-period", args.max_period)):
+        if given is not None and not args.settle:
+            raise OptionError(f"{opt} belongs to --settle (--period N takes its word from one "
+                              "simulated orbit or --sequence)")
     if args.sequence is not None and args.period is None:
         raise OptionError("--settle reads the word off the simulation; to impose --sequence, "
                           "give its period with --period N")
