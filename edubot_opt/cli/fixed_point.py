@@ -130,7 +130,8 @@ def add_parser(sub) -> None:
         "writes the Markdown stability report. A gait that does not exist is reported as\n"
         "not found, with the evidence (exit 3). EduBot gaits: dominant (first touchdown on\n"
         "the k1 spring), suppressed (on the k2 spring), both; other models: the gaits\n"
-        "registered with the model (default: its first).",
+        "registered with the model (default: its first). --settle and --period solve\n"
+        "period-n orbits instead: orbits that repeat after n half-strides.",
         epilog=EXIT_CODES_TEXT,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
