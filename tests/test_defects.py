@@ -166,6 +166,7 @@ def test_solve_gait_from_a_falling_seed_is_a_failed_solution(edubot, q, status, 
     d = json.loads(sol.to_json())
     assert d["status"] == status.value and d["sequence"] == [] and d["period"] is None
     assert d["touchdown"]["hd"] == q[0]
+    assert d["half_strides"] == 0 and d["touchdowns"] == []
 
 
 def test_solve_gait_with_a_word_and_no_guess_names_the_fall():

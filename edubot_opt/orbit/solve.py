@@ -263,15 +263,23 @@ class GaitSolution:
 
     @property
     def half_strides(self) -> int:
-        """Section crossings of the orbit after its start: the period ``n`` in half-strides."""
+        """Section crossings of the orbit after its start: the period ``n`` in half-strides.
+
+        0 for a failure that posed no BVP (``bvp is None``).
+        """
+        if self.bvp is None:
+            return 0
         sec = self.system.require_section()
         return sum((t.source, t.name) in sec.transitions for t in self.bvp.schedule.transitions[1:])
 
     def touchdowns(self) -> list[dict]:
         """Every section state of the orbit (pre-event, physical frame), the start first.
 
-        Each entry: ``event``, ``mode`` (before the event), ``time`` and the state by name.
+        Each entry: ``event``, ``mode`` (before the event), ``time`` and the state by name;
+        empty for a failure that posed no BVP.
         """
+        if self.bvp is None:
+            return []
         sec = self.system.require_section()
         sch = self.bvp.schedule
         P = self.bvp.nlp_params(self.params, self.energy if self.bvp.energy else None)
