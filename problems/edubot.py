@@ -448,12 +448,24 @@ def _closeness(sol) -> tuple:
 
 
 def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = None,
-                sequence=None, **kw):
+                sequence=None, search: bool = True, return_closest: bool = True, **kw):
     """Solve a named period-one gait of the EduBot model.
 
-    Tries the seeds of :data:`GAIT_SEEDS` in order (with ``sequence``, if given,
-    instead of theirs) and returns the first solution that converged, is
-    admissible and lands first on the gait's leg.
+    Searches in order, stopping at the first solution that converged, is
+    admissible and lands first on the gait's spring (:func:`~edubot_opt_problems.
+    edubot_search.gait_of_word`):
+
+    1. the seeds of :data:`GAIT_SEEDS` (with ``sequence``, if given, instead of
+       theirs); at the presets the first seed succeeds;
+    2. continuation of the gait of the nearest registered preset along the
+       straight path in parameter space to ``params``
+       (:func:`~edubot_opt_problems.edubot_search.continue_from_preset`);
+    3. damped model: settling from a grid of touchdown states, each settled
+       period-one run of the gait's kind solved as a BVP
+       (:func:`~edubot_opt_problems.edubot_search.settle_grid`).
+
+    Steps 2 and 3 run with ``search=True`` and no ``sequence`` (an imposed word
+    is searched from the seeds only).
 
     Parameters
     ----------
@@ -470,6 +482,11 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
     sequence
         Event word to impose (space-separated or a sequence of names); it must
         start and end as :data:`GAIT_ENDS` says.
+    search
+        Run steps 2 and 3 when the seeds fail (``False``: the seeds only).
+    return_closest
+        When nothing is found: return the closest failed BVP attempt at
+        ``params`` (``True``) or raise :class:`GaitNotFoundError` (``False``).
     **kw
         Passed to :func:`edubot_opt.orbit.gaits.solve_gait` (``transcription=``,
         ``options=``).
@@ -477,8 +494,10 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
     Returns
     -------
     GaitSolution
-        On failure (no attempt gave the gait) the closest failed attempt, with
-        ``success = False`` and a message listing every attempt and its outcome.
+        On failure (no search gave the gait) the closest failed attempt at
+        ``params``, with ``success = False`` and a message stating what was
+        searched: every seed and its outcome, the preset continued from and where
+        it stopped, the grid and the kinds of orbit the settled runs reached.
 
     Raises
     ------
@@ -486,8 +505,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
         Unknown gait, a model not built by :func:`edubot_model`, ``energy`` with
         the damped model, or a ``sequence`` that contradicts the gait.
     GaitNotFoundError
-        No attempt even produced a BVP solution to report (every seed failed
-        before the solve); the message lists why.
+        Not found, and no attempt at ``params`` produced a BVP solution to report
+        (or ``return_closest=False``); the message states what was searched.
 
     Notes
     -----
@@ -518,8 +537,9 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
       -1.36589941)``, ``TD2 TD1 LO2 LO1 TD1``, which also lands first on ``k2``
       (ask for it with ``sequence="TD2 TD1 LO2 LO1 TD1"``).
     """
-    from edubot_opt.core.errors import GaitError, GaitNotFoundError, ModelError, NoReturnError
-    from edubot_opt.orbit.gaits import solve_gait
+    from edubot_opt.core.errors import GaitError, GaitNotFoundError
+
+    from .edubot_search import continue_from_preset, gait_of_word, settle_grid
 
     if gait not in GAITS:
         raise GaitError(f"gait = {gait!r} is invalid; valid gaits: {', '.join(GAITS)}")
@@ -537,9 +557,55 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
             f"energy = {energy!r} is only for the conservative model: the damped model's "
             "gaits are isolated (dampers and energy addition fix their energy)"
         )
-    seeds = GAIT_SEEDS[(variant, gait)]
-    if sequence is not None:
-        word = " ".join(check_gait_word(system, gait, sequence))
+    word = None if sequence is None else " ".join(check_gait_word(system, gait, sequence))
+    sol, attempts, failed = _seed_attempts(system, v, gait, energy, word, kw)
+    if sol is not None:
+        return sol
+    searched = list(attempts)
+    if search and word is None:
+        conservative = variant == "conservative"
+
+        def preset_gait(a):
+            return _seed_attempts(system, a, gait, default_energy(a) if conservative else None,
+                                  None, kw)[0]
+
+        cont = continue_from_preset(system, v, gait, preset_gait, energy=energy,
+                                    energy_of=default_energy if conservative else None)
+        if cont.success and gait_of_word(system, cont.solution.sequence) == gait:
+            return cont.solution
+        searched.append(cont.message if not cont.success else
+                        f"{cont.message}, but that gait lands first on "
+                        f"{cont.solution.sequence[0]}, not {first}")
+        if conservative:
+            searched.append("no settling: the conservative map preserves area, no gait "
+                            "attracts")
+        else:
+            from edubot_opt.orbit.gaits import solve_gait
+
+            grid = settle_grid(system, v, gait,
+                               lambda q: solve_gait(system, v, q, energy=energy, **kw))
+            if grid.success:
+                return grid.solution
+            searched.append(grid.message)
+            failed += list(grid.failed)
+    spring = "k1" if first == "TD1" else "k2"
+    msg = (f"no {gait} gait (first touchdown {first}, spring {spring}) of {system.name} found: "
+           + "; ".join(searched))
+    if not failed or not return_closest:
+        raise GaitNotFoundError(msg)
+    best = min(failed, key=_closeness)
+    return replace(best, success=False, message=msg)
+
+
+def _seed_attempts(system: HybridSystem, v: dict, gait: str, energy: float | None,
+                   word: str | None, kw: dict):
+    """Step 1 of :func:`edubot_gait`: ``(solution or None, attempt notes, failed solutions)``."""
+    from edubot_opt.core.errors import ModelError, NoReturnError
+    from edubot_opt.orbit.gaits import solve_gait
+
+    first, last = GAIT_ENDS[gait]
+    seeds = GAIT_SEEDS[(system.info["variant"], gait)]
+    if word is not None:
         seen, unique = set(), []
         for s in seeds:
             if s.q not in seen:
@@ -547,7 +613,6 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
                 unique.append(GaitSeed(s.q, word, 0))
         seeds = tuple(unique)
     attempts, failed = [], []
-    last = GAIT_ENDS[gait][1]
     for k, seed in enumerate(seeds, 1):
         what = (f"attempt {k} ({seed.sequence or 'sequence from simulation'}"
                 + (f", settle {seed.settle}" if seed.settle else ""))
@@ -557,8 +622,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
             attempts.append(f"{what}): no seed: {exc}")
             continue
         what += f", seed {np.array2string(q, precision=4, separator=', ')})"
-        word = seed.sequence
-        if word is None or seed.settle:
+        seq = seed.sequence
+        if seq is None or seed.settle:
             q, events, why = _settled_word(system, v, q, seed.settle)
             if events is None:
                 attempts.append(f"{what}: {why}")
@@ -569,23 +634,17 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
                     f"{q[1]:.6g}), not a period-one {gait} word {first} ... {last}"
                 )
                 continue
-            word = word or " ".join(events)
+            seq = seq or " ".join(events)
         try:
-            sol = solve_gait(system, v, q, sequence=word, energy=energy, **kw)
+            sol = solve_gait(system, v, q, sequence=seq, energy=energy, **kw)
         except (ModelError, NoReturnError) as exc:
             attempts.append(f"{what}: {' '.join(str(exc).split())}")
             continue
         if sol.success and sol.sequence[0] == first:
-            return sol
+            return sol, attempts, failed
         attempts.append(f"{what}: {sol.message}")
         failed.append(sol)
-    spring = "k1" if first == "TD1" else "k2"
-    msg = (f"no {gait} gait (first touchdown {first}, spring {spring}) of {system.name} found: "
-           + "; ".join(attempts))
-    if not failed:
-        raise GaitNotFoundError(msg)
-    best = min(failed, key=_closeness)
-    return replace(best, success=False, message=msg)
+    return None, attempts, failed
 
 
 # ---------------------------------------------------------------- command line
