@@ -572,7 +572,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
         cont = continue_from_preset(system, v, gait, preset_gait, energy=energy,
                                     energy_of=default_energy if conservative else None)
         if cont.success and gait_of_word(system, cont.solution.sequence) == gait:
-            return cont.solution
+            return replace(cont.solution, message=f"{cont.solution.message}; found by "
+                                                  f"{cont.message}")
         searched.append(cont.message if not cont.success else
                         f"{cont.message}, but that gait lands first on "
                         f"{cont.solution.sequence[0]}, not {first}")
@@ -585,7 +586,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
             grid = settle_grid(system, v, gait,
                                lambda q: solve_gait(system, v, q, energy=energy, **kw))
             if grid.success:
-                return grid.solution
+                return replace(grid.solution, message=f"{grid.solution.message}; found by "
+                                                      f"{grid.message}")
             searched.append(grid.message)
             failed += list(grid.failed)
     spring = "k1" if first == "TD1" else "k2"
