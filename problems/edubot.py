@@ -536,6 +536,14 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
       the time reversal of the dominant gait ``(-0.20745140, -0.19301828,
       -1.36589941)``, ``TD2 TD1 LO2 LO1 TD1``, which also lands first on ``k2``
       (ask for it with ``sequence="TD2 TD1 LO2 LO1 TD1"``).
+
+    Away from the presets, e.g. ``w = 0.10, B1 = B2 = 4, gamma = 1.35`` (``J``
+    following ``M w^2 / 3``), the seeds miss both gaits, the continuation from
+    ``edubot`` stops where leg 2 grazes the ground (``s = 0.37`` for the
+    dominant gait), and the touchdown grid finds both, stable: dominant
+    ``(-0.11463992, 0.09623487, 5.24768959)``, ``TD1 MC1 TD2 MC2 LO2 LO1 TD2``,
+    spectral radius ``0.8926``; suppressed ``(-0.23013365, -0.13275928,
+    -1.32932271)``, ``TD2 MC2 TD1 MC1 LO2 LO1 TD1``, ``0.8271``.
     """
     from edubot_opt.core.errors import GaitError, GaitNotFoundError
 

@@ -128,7 +128,7 @@ class PresetContinuation:
 def continue_from_preset(system: HybridSystem, v: dict, gait: str, preset_gait,
                          energy: float | None = None, energy_of=None, ds: float = 0.1,
                          ds_min: float = 1e-3, ds_max: float = 0.25,
-                         max_steps: int = 80) -> PresetContinuation:
+                         max_steps: int = 40) -> PresetContinuation:
     """Continue the ``gait`` of the nearest preset along a straight path to ``v``.
 
     :func:`~edubot_opt.continuation.continue_gait` continues in one named model
@@ -272,13 +272,13 @@ class SettledRun:
         return "fell" if self.status is SettleStatus.FELL else "not settled"
 
 
-def settle(P: ReturnMap, q0, returns: int = 60, tol: float = 1e-2) -> SettledRun:
+def settle(P: ReturnMap, q0, returns: int = 40, tol: float = 1e-2) -> SettledRun:
     """Iterate the mirrored return map ``P`` from ``q0`` and classify where it went.
 
     A run is period ``n`` when its last state is within ``tol (1 + |q|)`` of the
     state ``n`` returns before (the smallest such ``n <= 4``); it stops early
-    once consecutive returns agree to ``1e-8``. ``tol`` is loose on purpose: a
-    gait with multiplier 0.9 has shrunk the distance only 0.9^60 ~ 2e-3 times,
+    once that distance is below ``1e-4 (1 + |q|)``. ``tol`` is loose on purpose: a
+    gait with multiplier 0.9 has shrunk the distance only 0.9^40 ~ 1.5e-2 times,
     and the BVP started from the settled state does the rest.
     """
     start = np.asarray(q0, float)
@@ -290,7 +290,10 @@ def settle(P: ReturnMap, q0, returns: int = 60, tol: float = 1e-2) -> SettledRun
             return SettledRun(False, SettleStatus.FELL, f"return {n + 1}: {r.message}", start,
                               hist[-1])
         hist.append(r.q)
-        if np.linalg.norm(hist[-1] - hist[-2]) <= 1e-8 * (1 + np.linalg.norm(hist[-1])):
+        # settled closely onto a cycle of up to 4 returns: no need to go on
+        close = 1e-4 * (1 + np.linalg.norm(hist[-1]))
+        if any(len(hist) > k and np.linalg.norm(hist[-1] - hist[-1 - k]) <= close
+               for k in range(1, 5)):
             break
     q = hist[-1]
     last = P.evaluate(q)
@@ -342,7 +345,7 @@ def _grid(gait: str, hd, th, thd) -> list[np.ndarray]:
     return [np.array([a, b, c]) for b in ths for c in thd for a in hd]
 
 
-def settle_grid(system: HybridSystem, v: dict, gait: str, solve, returns: int = 60,
+def settle_grid(system: HybridSystem, v: dict, gait: str, solve, returns: int = 40,
                 hd: Sequence[float] = GRID_HD, th: Sequence[float] = GRID_TH,
                 thd: Sequence[float] = GRID_THD) -> GridSearch:
     """Settle from a grid of touchdown states and solve the BVP from the requested kind.
