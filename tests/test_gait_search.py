@@ -36,11 +36,11 @@ GAITS = {
     "suppressed": ((-0.2301, -0.1328, -1.3293), "TD2 MC2 TD1 MC1 LO2 LO1 TD1", 0.8271),
 }
 #: the independent check: the mirrored return map, simulated at rtol 1e-12 (atol 1e-14).
-#: The BVP meets every shooting and closing condition to 1e-12 and its end state agrees
-#: with an adaptive re-simulation to its error estimate (below 1e-10, checked); the
-#: reference map integrates ~0.2 s at rtol 1e-12, and its error grows along the
-#: half-stride by at most the flow's amplification (a few hundred for these roll rates:
-#: thd up to 5 rad/s, contacts 2-4 ms apart), so 1e-9 bounds both with room.
+#: The BVP meets its shooting and closing conditions to 1e-12, and its end state agrees
+#: with an adaptive re-simulation to its error estimate, asserted below 1e-10 (measured
+#: 2.4e-12 and 2.6e-11); the reference map adds its own integration error over the
+#: ~0.25 s half-stride, of order rtol times the flow's growth (measured |S P(q) - q| =
+#: 7.9e-12 and 2.6e-11). 1e-9 bounds the sum with a factor 10 to spare.
 CONFIRM_TOL = 1e-9
 REF = SimOptions(rtol=1e-12, atol=1e-14, t_max=5.0)
 
