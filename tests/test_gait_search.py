@@ -160,7 +160,10 @@ def test_settled_runs_are_classified_by_the_first_landing_leg(damped):
     assert isinstance(dom, SettledRun) and dom.success
     assert dom.status is SettleStatus.PERIOD_ONE and dom.gait == "dominant"
     assert dom.label == "dominant gait"
-    np.testing.assert_allclose(dom.q, (-0.3, 0.02, -0.8), atol=1e-7)
+    # it stops once a return moves the state by <= 1e-4 (1 + |q|); with the factor 0.5
+    # the distance left to the fixed point equals that last move
+    assert np.linalg.norm(dom.q - (-0.3, 0.02, -0.8)) <= 1e-4 * (1 + np.linalg.norm(dom.q))
+    assert np.linalg.norm(dom.q - (-0.3, 0.02, -0.8)) > 0  # it did stop early
     sup = settle(_Map(damped, (-0.2, -0.1, -1.3), 0.3, ["TD2", "TD1", "LO1", "LO2", "TD1"]),
                  (-0.5, 0.1, 1.0))
     assert sup.gait == "suppressed" and sup.label == "suppressed gait"
