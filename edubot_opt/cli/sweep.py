@@ -149,7 +149,7 @@ def _sweep_problem(setup: ModelSetup, args: argparse.Namespace):
         if name in setup.overrides:
             raise ParameterError(f"{name} is both set (--set {name}={setup.overrides[name]:g}) "
                                  "and swept or tied; give one")
-    gait = GaitSpec(args.gait, finder="edubot_opt_problems.edubot:edubot_gait",
+    gait = GaitSpec(args.gait, finder="edubot_opt_problems.edubot:edubot_gait_from_seeds",
                     first_event=GAIT_ENDS[args.gait][0])
     return SweepProblem(setup.system, gait, params=setup.overrides, preset=setup.preset.name,
                         energy=energy, roll_state="th")

@@ -315,7 +315,8 @@ def find_gait(
     model_finder = getattr(edubot, "edubot_gait", None) if use_model_finder else None
     if model_finder is not None:
         try:
-            sol = model_finder(system, _model_params(system, params), gait)
+            # seeds only: the settled seeds below are this finder's own search
+            sol = model_finder(system, _model_params(system, params), gait, search=False)
         except (EdubotOptError, ArithmeticError) as exc:
             sol = None
             tried.append(f"edubot_gait: {_headline(exc)}")
