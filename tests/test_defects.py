@@ -205,5 +205,6 @@ def test_edubot_gait_still_raises_when_no_seed_poses_a_bvp(edubot, monkeypatch):
     monkeypatch.setattr(gaits, "solve_gait",
                         lambda system, v, q, sequence=None, **kw: real(system, v, q, **kw))
     m, p, _ = edubot
+    # seeds only: the full search would settle onto the preset's gait from its grid
     with pytest.raises(GaitNotFoundError, match="rolled over"):
-        model.edubot_gait(m, p, "dominant")
+        model.edubot_gait(m, p, "dominant", search=False)
