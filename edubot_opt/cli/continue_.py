@@ -34,7 +34,8 @@ from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 __all__ = ["add_parser", "cmd_continue", "EXIT_CODES_TEXT"]
 
 #: branch statuses that are a normal end of a continuation (exit 0)
-_BRANCH_OK = ("completed", "ended", "max_points", "fold")
+_BRANCH_OK = ("completed", "ended", "max_points", "fold", "nonsmooth_fold",
+              "return_map_discontinuity", "no_orbit_beyond")
 _TABLE_ROWS = 30
 
 EXIT_CODES_TEXT = """\

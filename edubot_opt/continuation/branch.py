@@ -20,7 +20,18 @@ class BranchStatus(str, Enum):
     RUNNING = "running"  #: being continued (or resumed)
     COMPLETED = "completed"  #: the target value was reached
     MAX_POINTS = "max_points"  #: ``max_points`` points were computed
-    ENDED = "ended"  #: the schedule stopped being admissible and no new sequence continues it
+    #: the schedule stopped being admissible where the change could not be typed (files
+    #: written before the end types below, or a change that could not be located)
+    ENDED = "ended"
+    #: at a sequence change the branch turns back in a new word: its partner (``partners``)
+    #: meets it there from the same side and no orbit continues beyond
+    NONSMOOTH_FOLD = "nonsmooth_fold"
+    #: at a sequence change the simulator's return map jumps: beyond, it follows another
+    #: word and has no fixed point near the branch
+    RETURN_MAP_DISCONTINUITY = "return_map_discontinuity"
+    #: at a sequence change no new word has an orbit beyond (the evidence is in the
+    #: ``sequence_change`` special point)
+    NO_ORBIT_BEYOND = "no_orbit_beyond"
     FOLD = "fold"  #: stopped by the caller at a fold
     STALLED = "stalled"  #: the step size fell below ``ds_min``
     INACCURATE = "inaccurate"  #: the orbit is not resolved with ``max_nodes`` intervals
@@ -31,9 +42,10 @@ class BranchStatus(str, Enum):
 
     @property
     def success(self) -> bool:
-        """Completed, out of points, ended at a sequence change, or stopped at a fold."""
+        """Completed, out of points, ended at a (typed) sequence change, or stopped at a fold."""
         return self in (BranchStatus.COMPLETED, BranchStatus.MAX_POINTS, BranchStatus.ENDED,
-                        BranchStatus.FOLD)
+                        BranchStatus.FOLD, BranchStatus.NONSMOOTH_FOLD,
+                        BranchStatus.RETURN_MAP_DISCONTINUITY, BranchStatus.NO_ORBIT_BEYOND)
 
 
 @dataclass(frozen=True)
@@ -174,6 +186,10 @@ class Branch:
     ``message`` says why in words, ``success`` whether the end is a regular one.
     ``stored`` is the model record and solver settings of a branch read from a
     file (:func:`edubot_opt.io.persistence.load_branch`); empty for a computed one.
+    ``partners`` are branches met at this branch's special points: at a
+    ``nonsmooth_fold`` end, the branch in the new word continued back from the
+    point (its first point is the one nearest the fold; the special point's
+    ``info['partner_index']`` indexes this list).
     """
 
     model: str
@@ -188,6 +204,7 @@ class Branch:
     energy: float | None = None
     transcription: dict = field(default_factory=dict)
     stored: dict = field(default_factory=dict, repr=False, compare=False)
+    partners: list[Branch] = field(default_factory=list, repr=False)
 
     def __setattr__(self, name: str, value) -> None:
         # callers (the CLI, resumed files) set the status by its string value
@@ -217,4 +234,5 @@ class Branch:
             "transcription": dict(self.transcription),
             "points": [p.to_dict() for p in self.points],
             "special_points": [s.to_dict() for s in self.special_points],
+            "partners": [b.to_dict() for b in self.partners],
         }

@@ -19,6 +19,7 @@ them for callers of ``edubot_opt.continuation.engine``.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -30,7 +31,12 @@ from edubot_opt.continuation.branch import (
     SpecialPoint,
 )
 from edubot_opt.continuation.locate import detect
-from edubot_opt.continuation.sequence import change_sequence, reposed_words
+from edubot_opt.continuation.sequence import (
+    SequenceChange,
+    SequenceEnd,
+    change_sequence,
+    reposed_words,
+)
 from edubot_opt.continuation.step import (
     State,
     accurate,
@@ -47,6 +53,18 @@ from edubot_opt.orbit.solve import GaitSolution, GaitSolver, ipopt_converged
 __all__ = ["ContinuationOptions", "BranchPoint", "SpecialPoint", "Branch", "BranchStatus",
            "continue_gait", "reposed_words", "orbit_measures", "switch_period_doubling",
            "SwitchResult"]
+
+#: branch status of each end of a sequence change
+_END_STATUS = {
+    SequenceEnd.NONSMOOTH_FOLD: BranchStatus.NONSMOOTH_FOLD,
+    SequenceEnd.RETURN_MAP_DISCONTINUITY: BranchStatus.RETURN_MAP_DISCONTINUITY,
+    SequenceEnd.NO_ORBIT_BEYOND: BranchStatus.NO_ORBIT_BEYOND,
+    SequenceEnd.NOT_LOCATED: BranchStatus.ENDED,
+}
+#: the partner branch of a nonsmooth fold: at most this many points, over this span of the
+#: scaled parameter (evidence that the branches meet, not a full branch)
+PARTNER_POINTS = 12
+PARTNER_SPAN = 0.02
 
 
 class _Run:
@@ -232,26 +250,42 @@ class _Run:
         return seq_fail and opt.sequence_changes and self.n_changes < opt.max_sequence_changes
 
     def change_sequence(self, sol: GaitSolution) -> None:
-        """Locate the sequence change and go on in the new sequence (or end the branch)."""
+        """Locate the sequence change and go on in the new sequence (or type the end)."""
         branch, pt = self.branch, self.pt
-        new = change_sequence(branch, self.st, pt, self.w, self.mu_s, self.t, self.ds, self.opt)
-        if new is None:
+        res = change_sequence(branch, self.st, pt, self.w, self.mu_s, self.t, self.ds, self.opt)
+        if not res.success:
             last = branch.special_points[-1] if branch.special_points else None
             where = (last.param if last is not None and last.type == "sequence_change"
                      else pt.param)
-            self.end(BranchStatus.ENDED, (
-                f"the schedule {' '.join(pt.sequence)} stops being admissible at "
-                f"{self.param} = {where:.10g} ({sol.admissibility.message}) and no periodic "
-                f"orbit continues in a new sequence there"))
+            if res.partner is not None:
+                partner = self.continue_partner(res)
+                branch.partners.append(partner)
+                if last is not None and last.type == "sequence_change":
+                    last.info["partner_index"] = len(branch.partners) - 1
+            head = (f"the schedule {' '.join(pt.sequence)} stops being admissible at "
+                    f"{self.param} = {where:.10g} ({sol.admissibility.message})")
+            self.end(_END_STATUS[res.status], f"{head}: {res.status.value}: {res.message}")
             return
         self.n_changes += 1
-        self.st, sol_new, mu_val = new
+        self.st, sol_new, mu_val = res.state, res.solution, res.mu
         self.w, self.mu_s = sol_new.w.copy(), mu_val / self.st.corr.scale
         self.t = self.st.corr.tangent(self.w, self.mu_s, self.st.base_P, None)
         if self.t[-1] * self.direction < 0:
             self.t = -self.t
         self.accept(sol_new, mu_val, self.t)
         self.ds = self.opt.ds
+
+    def continue_partner(self, res: SequenceChange) -> Branch:
+        """The partner branch of a nonsmooth fold, continued away from the fold point.
+
+        It starts at the partner orbit found on the branch's side and runs in the
+        opposite direction for ``PARTNER_POINTS`` points (no further re-posing).
+        """
+        opt = replace(self.opt, max_points=min(self.opt.max_points, PARTNER_POINTS),
+                      sequence_changes=False)
+        span = PARTNER_SPAN * self.scale
+        return continue_gait(res.partner, self.param, to=res.partner_mu - self.direction * span,
+                             options=opt)
 
     def shrink(self, sol: GaitSolution) -> None:
         """A failed step: halve it; at ``ds_min`` refine the mesh once, then stall."""

@@ -11,7 +11,8 @@ A branch file is plain JSON (no pickle, nothing executable)::
         "model": {"name", "family", "info", "state_names", "parameter_names", "chart_names"},
         "param", "parameters", "target", "energy", "energy_output", "status", "message",
         "options", "transcription", "transcription_options", "solve_options",
-        "points": [...], "special_points": [...]
+        "points": [...], "special_points": [...],
+        "partners": [<payload>, ...]
       }
     }
 
@@ -26,6 +27,10 @@ shooting nodes, decision vector ``w`` and tangent. Floats are written with
 :func:`repr` precision, so they load back bit for bit; the non-finite ones (a
 NaN error estimate of an unverified special point) are written as
 ``{"$float": "NaN"}`` to keep the file strict JSON.
+
+``partners`` are the branches met at special points (the partner of a
+nonsmooth fold), each a nested payload of the same form; a file without the
+key (written before partners were stored) loads with none.
 
 The canonical JSON of the payload (sorted keys, no whitespace, ASCII) is
 hashed with SHA-256: a file changed by hand or damaged on disk is rejected on
@@ -201,23 +206,8 @@ def _context(branch: Branch, system: HybridSystem | None) -> dict:
     return ctx
 
 
-def branch_document(branch: Branch, system: HybridSystem | None = None) -> dict:
-    """The JSON document (schema, version, checksum, payload) of ``branch``.
-
-    Parameters
-    ----------
-    branch
-        A branch from :func:`~edubot_opt.continuation.engine.continue_gait` or :func:`load_branch`.
-    system
-        The model, when no point of the branch carries a solution.
-
-    Returns
-    -------
-    dict
-        Strict-JSON-ready (no NaN literals).
-    """
-    from edubot_opt import __version__
-
+def _payload(branch: Branch, system: HybridSystem | None) -> dict:
+    """The (unencoded) payload of ``branch``, its partner branches nested in it."""
     ctx = _context(branch, system)
     index = {id(p): i for i, p in enumerate(branch.points)}
     specials = []
@@ -246,8 +236,31 @@ def branch_document(branch: Branch, system: HybridSystem | None = None) -> dict:
         "solve_options": ctx["solve_options"],
         "points": [_point_doc(p) for p in branch.points],
         "special_points": specials,
+        # branches met at special points (the partner of a nonsmooth fold); files
+        # written before partners were stored have none
+        "partners": [_payload(b, system) for b in branch.partners],
     }
-    payload = _encode(payload, "branch")
+    return payload
+
+
+def branch_document(branch: Branch, system: HybridSystem | None = None) -> dict:
+    """The JSON document (schema, version, checksum, payload) of ``branch``.
+
+    Parameters
+    ----------
+    branch
+        A branch from :func:`~edubot_opt.continuation.engine.continue_gait` or :func:`load_branch`.
+    system
+        The model, when no point of the branch carries a solution.
+
+    Returns
+    -------
+    dict
+        Strict-JSON-ready (no NaN literals).
+    """
+    from edubot_opt import __version__
+
+    payload = _encode(_payload(branch, system), "branch")
     return {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
@@ -406,30 +419,12 @@ def _check_document(doc, source: str) -> dict:
     return payload
 
 
-def branch_from_document(doc, source: str = "<document>") -> Branch:
-    """Rebuild a :class:`~edubot_opt.continuation.branch.Branch` from a parsed branch document.
-
-    Parameters
-    ----------
-    doc
-        The parsed JSON (see :func:`branch_document`).
-    source
-        Name used in error messages (the file name).
-
-    Returns
-    -------
-    Branch
-        Points and special points rebuilt, with ``solution=None``.
-
-    Raises
-    ------
-    PersistenceError
-        Wrong schema or version, checksum mismatch, missing or malformed keys.
-    """
-    raw = _check_document(doc, source)
+def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
+    """The branch of a checked, still encoded payload (``w``: its place, for messages)."""
+    if not isinstance(raw, dict):
+        raise PersistenceError(f"{source}: {w}: expected an object")
     payload = _decode(raw)
     r = _Reader(source)
-    w = "payload"
     model = r.obj(payload, "model", w)
     r.text(model, "name", f"{w}.model")
     r.obj(model, "info", f"{w}.model")
@@ -482,7 +477,35 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
     r.options(payload, "transcription_options", w, TranscriptionOptions, optional=True)
     r.options(payload, "solve_options", w, SolveOptions, optional=True)
     branch.stored = context
+    partners = payload.get("partners", [])
+    if not isinstance(partners, list):
+        raise r.error(f"{w}.partners", "expected a list")
+    branch.partners = [_branch_from_payload(raw["partners"][i], source, f"{w}.partners[{i}]")
+                       for i in range(len(partners))]
     return branch
+
+
+def branch_from_document(doc, source: str = "<document>") -> Branch:
+    """Rebuild a :class:`~edubot_opt.continuation.branch.Branch` from a parsed branch document.
+
+    Parameters
+    ----------
+    doc
+        The parsed JSON (see :func:`branch_document`).
+    source
+        Name used in error messages (the file name).
+
+    Returns
+    -------
+    Branch
+        Points and special points rebuilt, with ``solution=None``.
+
+    Raises
+    ------
+    PersistenceError
+        Wrong schema or version, checksum mismatch, missing or malformed keys.
+    """
+    return _branch_from_payload(_check_document(doc, source), source, "payload")
 
 
 # ------------------------------------------------------------- save / load
