@@ -197,3 +197,56 @@ def test_simulator_has_no_fixed_point_just_beyond_the_lo2_graze(damped):
                                    options={"xtol": 1e-12})
         near = np.max(np.abs(root.x - ref.x)) < 1e-2
         assert not near or np.max(np.abs(F(root.x))) > 1e-6
+
+
+# ================================================================ persistence
+def test_partner_branches_are_saved_and_loaded(swap_branch, tmp_path):
+    """A branch's partners (here the branch itself, as a stand-in) go into the file nested in
+    its payload and come back with their points; the checksum covers them."""
+    import copy
+
+    br = copy.copy(swap_branch)
+    partner = copy.copy(swap_branch)
+    partner.points = swap_branch.points[:3]
+    partner.special_points = []
+    partner.partners = []
+    br.partners = [partner]
+    path = save_branch(br, tmp_path / "with_partner.json")
+    back = load_branch(path)
+    assert len(back.partners) == 1
+    (p,) = back.partners
+    assert [q.param for q in p.points] == [q.param for q in partner.points]
+    for a, b in zip(p.points, partner.points, strict=True):
+        np.testing.assert_array_equal(a.z0, b.z0)
+        assert a.sequence == b.sequence
+    assert back.partners[0].status is partner.status
+
+
+def test_files_without_partners_still_load(swap_branch, tmp_path):
+    """Files written before partners were stored (no ``partners`` key) load with none."""
+    import json
+
+    from edubot_opt.io.persistence import _digest, branch_from_document
+
+    path = save_branch(swap_branch, tmp_path / "b.json")
+    doc = json.loads(path.read_text())
+    del doc["payload"]["partners"]
+    doc["sha256"] = _digest(doc["payload"])
+    back = branch_from_document(doc, "old file")
+    assert back.partners == [] and len(back.points) == len(swap_branch.points)
+
+
+def test_partner_is_continued_away_from_the_fold(damped):
+    """The partner of a nonsmooth fold starts on the branch's side and runs the other way."""
+    from edubot_opt.continuation.engine import PARTNER_POINTS, _Run
+    from edubot_opt.continuation.sequence import SequenceChange
+
+    sol = solve_gait(damped, {**P, "k1": 1000.0}, [-0.32, 0.02, -0.77], sequence=ONE_STANCE)
+    assert sol.success, sol.message
+    run = _Run(sol, "k1", 990.0, ContinuationOptions(), None, None, None)
+    assert run.direction == -1.0
+    partner = run.continue_partner(SequenceChange(SequenceEnd.NONSMOOTH_FOLD, "stand-in",
+                                                  partner=sol, partner_mu=1000.0))
+    assert partner.success, partner.message
+    assert 2 <= len(partner.points) <= PARTNER_POINTS
+    assert np.all(np.diff(partner.values) > 0) and partner.values[0] == 1000.0

@@ -413,9 +413,12 @@ def simulator_evidence(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...
         word = list(rr.events) if rr.success else None
         spurious = bool(q_old is not None and word == list(old)
                         and np.max(np.abs(root.x - q_old)) <= CROSSING_TOL)
+        dist = float(np.max(np.abs(root.x - q)))
+        # a fixed point far from the branch belongs to another branch
         out.update(residual=res, root=[float(v) for v in root.x], word_at_root=word,
-                   spurious=spurious, fixed_point=bool(res <= FIXED_POINT_TOL and not spurious),
-                   distance=float(np.max(np.abs(root.x - q))))
+                   spurious=spurious, distance=dist,
+                   fixed_point=bool(res <= FIXED_POINT_TOL and not spurious
+                                    and dist <= PARTNER_TOL))
     except (NoReturnError, ArithmeticError, ValueError) as exc:
         out.update(residual=math.inf, fixed_point=False, error=str(exc))
     return out
@@ -521,6 +524,7 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
         return solution_at(st, w_p, mu_p, g, stats, None, verify=False), mu_p
 
     tried_beyond: list[dict] = []
+    simulated_beyond: list[dict] = []  # words the simulator follows beyond (not the old one)
     cp = make_point(sol_c, mu_c, None, replace(opt, measures=False))
     beyond_q = sol_c.q0
     mu_beyond = mu_c
@@ -535,6 +539,8 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
             beyond_q, mu_beyond = guess_sol.q0, mu_b_s * scale
         for rp in reposings(system, p, guess_sol.q0, old, transcription.closing, kind, seg,
                             guard):
+            if rp.how == "simulation":
+                simulated_beyond.append({"param": mu_b_s * scale, "word": list(rp.word)})
             near = guess_sol if rp.how in ("graze",) else None
             new_sol = attempt(rp, p, guess_sol.q0, near, f"{rp.how}, beyond",
                               tried_beyond)
@@ -579,7 +585,8 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
     # the simulator's map a little further beyond, from the old word's orbit there
     sim_sol, mu_sim_s = pinned(SIM_BEYOND)
     if not sim_sol.converged:
-        sim_q, q_old, mu_sim_s = beyond_q, None, mu_beyond / scale
+        sim_q = q_old = beyond_q
+        mu_sim_s = mu_beyond / scale
     else:
         sim_q = q_old = sim_sol.q0
     sim = simulator_evidence(system, st.corr.P(st.base_P, mu_sim_s)[: system.np], sim_q,
@@ -601,10 +608,12 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
         status = SequenceEnd.NO_ORBIT_BEYOND
         why = (f"the simulator has a fixed point beyond (residual {sim['residual']:.2g}, word "
                f"{' '.join(sim.get('word_at_root') or [])}) but no word tried poses it")
-    elif sim.get("word_at_start") not in (None, list(old)):
+    elif sim.get("word_at_start") not in (None, list(old)) or simulated_beyond:
         status = SequenceEnd.RETURN_MAP_DISCONTINUITY
-        why = (f"the simulator beyond follows {' '.join(sim['word_at_start'])} and has no fixed "
-               f"point near the branch (residual {sim['residual']:.2g})")
+        other = (sim["word_at_start"] if sim.get("word_at_start") not in (None, list(old))
+                 else simulated_beyond[0]["word"])
+        why = (f"the simulator beyond follows {' '.join(other)} and has no fixed point near "
+               f"the branch (residual {sim.get('residual', math.inf):.2g})")
     else:
         status = SequenceEnd.NO_ORBIT_BEYOND
         why = (f"no new word has an orbit on either side and the simulator has no fixed point "
@@ -613,6 +622,7 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
                   "crossing stepped over" if sim.get("spurious") else "") + ")")
     info.update(new_sequence=None, message=adm.message, continued=False, end=status.value,
                 tried_beyond=tried_beyond, tried_before=tried_before, simulator_beyond=sim,
+                simulated_beyond=simulated_beyond,
                 tried=sorted({f"{' '.join(r['word'])} ({r['how']}): {r['message']}"
                               for r in tried_beyond + tried_before if not r["success"]}))
     if partner is not None:
