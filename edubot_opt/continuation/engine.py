@@ -8,7 +8,10 @@ is no longer resolved) and event handling: between accepted points the test
 functions are monitored and sign changes located
 (:mod:`edubot_opt.continuation.locate`); when a step fails because the
 schedule stops being admissible, the BVP is re-posed in the new sequence
-beyond it (:mod:`edubot_opt.continuation.sequence`). Natural-parameter
+beyond it (:mod:`edubot_opt.continuation.sequence`); where none continues,
+the branch ends with the typed end (``nonsmooth_fold``, whose partner branch
+is continued back from the point and stored in ``Branch.partners``,
+``return_map_discontinuity`` or ``no_orbit_beyond``). Natural-parameter
 continuation (``method='natural'``) is the fallback.
 
 Only converged, admissible points enter a branch. The results and options

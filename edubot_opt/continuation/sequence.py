@@ -1,13 +1,21 @@
-"""Re-posing a gait BVP in a new event sequence.
+"""Re-posing a gait BVP in a new event sequence, and the typed end where none continues.
 
 When a schedule stops being admissible (a duration reaching zero, an
 unscheduled guard grazing, two events swapping) the gait may go on in another
 event word. :func:`reposings` lists the candidate words in order of preference
 (the word simulated from the section state, its closed form, two events
-swapped, the unscheduled event moved forward) as :class:`Reposing` objects,
-and :meth:`Reposing.solve` poses and solves the BVP in one of them. The
-continuation (:func:`change_sequence`) and the parameter sweeps
-(:mod:`edubot_opt.study.sweep`) both re-pose through them.
+swapped, a bounce whose segment shrank to zero removed, the unscheduled event
+moved forward, a grazing guard inserted with the events that bring its leg
+back) as :class:`Reposing` objects, and :meth:`Reposing.solve` poses and
+solves the BVP in one of them. The continuation (:func:`change_sequence`) and
+the parameter sweeps (:mod:`edubot_opt.study.sweep`) both re-pose through them.
+
+:func:`change_sequence` tries the words beyond the located point (an orbit
+there that meets the branch at the point continues it) and, when none does,
+before it (an orbit in a new word there that stays with the branch's is its
+partner: the branch folds back in the new word, a nonsmooth fold), evaluates
+the simulator's return map beyond, and types the end (:class:`SequenceEnd`)
+with that evidence in the special point's ``info``.
 """
 
 from __future__ import annotations
