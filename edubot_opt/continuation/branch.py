@@ -165,7 +165,18 @@ class BranchPoint:
 class SpecialPoint:
     """A located special point: ``type`` is one of ``fold``, ``period_doubling``,
     ``neimark_sacker``, ``branch_point``, ``stability_change``, ``sequence_change``,
-    ``end``."""
+    ``end``.
+
+    The ``info`` of a ``sequence_change`` names the failed check (``cause``,
+    ``segment``, ``guard``), ``old_sequence`` and ``new_sequence`` (``None`` at
+    an end), and its evidence: ``end`` (a
+    :class:`~edubot_opt.continuation.sequence.SequenceEnd` value),
+    ``tried_beyond`` / ``tried_before`` (each word tried, how it was found, the
+    parameter and the BVP's outcome), ``crossing_gap`` (a crossing: how far the
+    new word's orbit at the point is from the branch's), ``simulator_beyond``
+    (the simulator's return map beyond: residual, root, words, residual of the
+    branch's orbit before), ``simulated_beyond`` and ``partner_index`` (into
+    :attr:`Branch.partners`)."""
 
     type: str
     param: float
