@@ -432,6 +432,15 @@ def simulator_evidence(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...
     return out
 
 
+def _root_words(sim: dict) -> str:
+    """The simulator's root in words: its residual, or its distance when it is far."""
+    res, dist = sim.get("residual", math.inf), sim.get("distance", math.nan)
+    if res <= FIXED_POINT_TOL and dist > PARTNER_TOL:
+        return (f"its root-solve reaches a fixed point {dist:.2g} away, in "
+                f"{' '.join(sim.get('word_at_root') or [])}: another branch")
+    return f"its root-solve stops at residual {res:.2g}"
+
+
 def crossing_gap(new_st: State, new_sol: GaitSolution, sol_c: GaitSolution,
                  mu_c: float) -> float:
     """Distance between the branch's orbit at the located point and the new word's there.
@@ -621,11 +630,11 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
         other = (sim["word_at_start"] if sim.get("word_at_start") not in (None, list(old))
                  else simulated_beyond[0]["word"])
         why = (f"the simulator beyond follows {' '.join(other)} and has no fixed point near "
-               f"the branch (residual {sim.get('residual', math.inf):.2g})")
+               f"the branch ({_root_words(sim)})")
     else:
         status = SequenceEnd.NO_ORBIT_BEYOND
         why = (f"no new word has an orbit on either side and the simulator has no fixed point "
-               f"beyond (residual {sim.get('residual', math.inf):.2g}"
+               f"beyond ({_root_words(sim)}"
                + ("; its root in the old word is the old word's inadmissible orbit, the guard "
                   "crossing stepped over" if sim.get("spurious") else "") + ")")
     info.update(new_sequence=None, message=adm.message, continued=False, end=status.value,
