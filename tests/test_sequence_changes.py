@@ -101,9 +101,12 @@ def test_swap_of_touchdowns_is_crossed_continuously(damped, swap_branch):
         assert pt.solution is not None and pt.solution.success, pt.solution.message
         assert pt.residual <= 1e-12 and pt.error_estimate <= 1e-9
     # the two words' orbits at the located point: the new word's orbit corrected back to
-    # k1_c (durations unbounded) meets the old one; both are the same orbit there up to the
-    # located duration 1e-9 s times the states' rates (|z'| <= 10): measured ~1e-11
-    assert sp.info["crossing_gap"] <= 1e-8
+    # k1_c (durations unbounded) starts (TD2) where the old one's first segment ends. They
+    # are not one orbit to rounding: the point is located where the first segment lasts
+    # min_duration = 1e-9 s, not 0, and over it the two words integrate different vector
+    # fields (leg 1 or leg 2 pushing with its damper: |f_A:comp/air - f_A:air/comp| = 2 w
+    # F / J ~ 25 in thd), so they differ by up to 1e-9 x 25 = 2.5e-8 (measured 9.8e-9)
+    assert sp.info["crossing_gap"] <= 2.5e-8
     assert CROSSING_TOL >= sp.info["crossing_gap"]
     # the simulator's map confirms the first orbit beyond (and the last) to FIXED_POINT_TOL
     for pt in (next(p for p in br.points if p.sequence == new), br.points[-1]):

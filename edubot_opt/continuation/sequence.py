@@ -445,6 +445,10 @@ def crossing_gap(new_st: State, new_sol: GaitSolution, sol_c: GaitSolution,
                  mu_c: float) -> float:
     """Distance between the branch's orbit at the located point and the new word's there.
 
+    The new word's first section state against the nearest event state of the
+    branch's orbit (its start or a segment end, or their mirror images with the
+    symmetry closing), in the max norm.
+
     The new word's orbit ``new_sol`` (just beyond) is corrected back to ``mu_c``
     with the durations free of their bounds (the segment that appears may have
     a slightly negative length at the point itself); a continuation of the
@@ -457,8 +461,20 @@ def crossing_gap(new_st: State, new_sol: GaitSolution, sol_c: GaitSolution,
     sol = solution_at(new_st, w, mu, g, stats, None, verify=False)
     if not sol.converged:
         return math.inf
-    return float(max(np.max(np.abs(sol.z0 - sol_c.z0)), abs(mu * corr.scale - mu_c) / max(
-        1.0, abs(mu_c))))
+    # the new word may start at another event of the same orbit (a swap of the first two
+    # events moves the start min_duration along the flow): compare with every event state
+    bvp = sol_c.bvp
+    ends = np.asarray(bvp.ends(sol_c.w, bvp.nlp_params(sol_c.params, 0.0 if bvp.energy
+                                                        else None))).T
+    states = np.vstack([sol_c.z0[None, :], ends])
+    if bvp.options.closing == "symmetry":
+        # and with their mirror images: a half-stride orbit and its image are one gait
+        # (two touchdowns at once land it on either leg first)
+        sym = sol_c.system.function("symmetry")
+        states = np.vstack([states] + [np.asarray(sym(x, sol_c.params)).ravel()[None, :]
+                                       for x in states])
+    gap = float(np.min(np.max(np.abs(states - sol.z0[None, :]), axis=1)))
+    return max(gap, abs(mu * corr.scale - mu_c) / max(1.0, abs(mu_c)))
 
 
 def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: float,
