@@ -475,7 +475,9 @@ def test_make_figures_from_results(tmp_path):
                  "fig8_roll_vs_k1", "fig9_leg_forces", "table1_comparison"):
         assert stem in fr.files
     assert [c.key for c in fr.claims] == ["i", "ii", "iii", "iv", "v"]
-    assert "bifurcation diagram skipped" in text
+    # quick mode computes no branch: the summary says the diagram is left out (by design)
+    assert "left out by design: bifurcation diagram" in text
+    assert fr.omitted and not any("bifurcation" in n for n in fr.notes)
     assert not list((tmp_path / "out").glob(".*tmp"))
 
 

@@ -225,6 +225,6 @@ def test_rk_tableaux_are_consistent_and_shared():
         err = abs(rk_step(lambda x, _p: x, 1.0, None, h, method) - np.exp(h))
         assert err < 10 * h ** (order + 1) / math.factorial(order + 1)
     np.testing.assert_array_equal(tableau("dop853")[0], DOP853.A)
-    assert batch._tableau is tableau
+    assert batch.rk_step is rk_step  # the batch map steps with the shared tableau
     with pytest.raises(ValueError, match="rk4"):
         tableau("euler")
