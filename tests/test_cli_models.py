@@ -229,3 +229,17 @@ def test_figures_set_and_preset(capsys, monkeypatch, tmp_path):
                        "--small-angle")
     assert_usage_error(*run(capsys, "figures", "--out", str(tmp_path), "--model",
                             "conservative"), "--model conservative")
+
+
+def test_closed_stdout_is_no_traceback():
+    # `edubot-opt ... | head`: the reader leaves early; exit 141 (128 + SIGPIPE), no traceback
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "edubot_opt", "simulate", "-n", "600",
+                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.read(10)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert "Traceback" not in err

@@ -15,6 +15,7 @@ stderr), 130 interrupted; each command's ``--help`` lists its own.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import textwrap
 from collections.abc import Sequence
@@ -46,6 +47,9 @@ from edubot_opt.cli.common import (
     model_from_args,
 )
 from edubot_opt.core.errors import EdubotOptError
+
+#: exit code when stdout is closed by its reader (128 + SIGPIPE, as the shell reports it)
+EXIT_BROKEN_PIPE = 141
 
 __all__ = ["main", "build_parser", "add_common_options", "model_from_args", "ModelSetup",
            "version", "EXIT_OK", "EXIT_USAGE", "EXIT_STOPPED", "EXIT_FAILED"]
@@ -104,3 +108,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader of stdout went away (``edubot-opt ... | head``): no traceback, and
+        # point stdout at devnull so the interpreter's final flush cannot fail again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
