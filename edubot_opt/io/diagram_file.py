@@ -49,7 +49,7 @@ from edubot_opt.io.persistence import (
     decode_value,
     encode_value,
     payload_digest,
-    reject_constant,
+    read_document,
 )
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.study.diagram import Diagram, DiagramBranch, DiagramOptions, DiagramStatus
@@ -265,14 +265,4 @@ def save_diagram(diagram: Diagram, path: str | os.PathLike,
 
 def load_diagram(path: str | os.PathLike) -> Diagram:
     """Read a diagram written by :func:`save_diagram` (see :func:`diagram_from_document`)."""
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PersistenceError(f"{source}: cannot read the diagram file: {exc}") from exc
-    try:
-        doc = json.loads(text, parse_constant=reject_constant)
-    except ValueError as exc:
-        raise PersistenceError(f"{source}: not a valid JSON file (truncated or damaged?): "
-                               f"{exc}") from exc
-    return diagram_from_document(doc, source)
+    return diagram_from_document(read_document(path, "diagram"), str(path))

@@ -75,7 +75,7 @@ from edubot_opt.orbit.transcription import TranscriptionOptions
 __all__ = [
     "SCHEMA", "SCHEMA_VERSION", "register_model_factory", "model_from_info", "branch_document",
     "branch_from_document", "save_branch", "load_branch", "resume_branch", "encode_value",
-    "decode_value", "payload_digest", "reject_constant",
+    "decode_value", "payload_digest", "reject_constant", "read_document",
 ]
 
 SCHEMA = "edubot_opt.branch"
@@ -578,17 +578,27 @@ def load_branch(path: str | os.PathLike) -> Branch:
         an unsupported version, fails its checksum, or lacks keys. The message
         names the file and what is wrong.
     """
+    return branch_from_document(read_document(path, "branch"), str(path))
+
+
+def read_document(path: str | os.PathLike, what: str):
+    """The parsed strict JSON of the ``what`` file ``path`` (errors name the file).
+
+    Raises
+    ------
+    PersistenceError
+        The file cannot be read or is not strict JSON (truncated, damaged, NaN).
+    """
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise PersistenceError(f"{source}: cannot read the branch file: {exc}") from exc
+        raise PersistenceError(f"{source}: cannot read the {what} file: {exc}") from exc
     try:
-        doc = json.loads(text, parse_constant=reject_constant)
+        return json.loads(text, parse_constant=reject_constant)
     except ValueError as exc:
         raise PersistenceError(f"{source}: not a valid JSON file (truncated or damaged?): "
                                f"{exc}") from exc
-    return branch_from_document(doc, source)
 
 
 # ------------------------------------------------------------------ resume
