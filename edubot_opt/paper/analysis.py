@@ -29,10 +29,13 @@ it by the mirror ``S = diag(1, 1, -1, -1)``.
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from enum import Enum
 
 import edubot_opt_problems.edubot as edubot
 import numpy as np
@@ -54,7 +57,8 @@ __all__ = [
     "GaitTrajectory", "gait_trajectory", "Settling", "classify_settling", "settled_period",
     "canonical_chart", "PerturbationResult", "perturbation_experiment", "RollSweep",
     "sweep_roll", "RollTrend", "roll_trend", "PaperResults", "compute_results", "Claim",
-    "evaluate_claims", "VERDICTS",
+    "evaluate_claims", "VERDICTS", "diagram_providers", "compute_diagram", "FateStatus",
+    "GaitFate", "gait_fate", "family_lines", "fate_lines", "named_families", "roll_chain",
 ]
 
 #: spring constants of the paper's simulations (Figs. 5-7), N/m
@@ -815,6 +819,175 @@ def roll_trend(values: Sequence[float], roll: Sequence[float],
     return RollTrend(n, slope, not rises, rises, (float(k[0]), float(k[-1])))
 
 
+# ------------------------------------------------------------------ the diagram (k1 -> k2)
+#: EduBot start grid of the settling provider (chart hd, th, thd): both spring assignments'
+#: sides of the roll, as ``edubot-opt diagram`` uses
+DIAGRAM_GRID = {"hd": (-0.59, -0.3), "th": (-0.1, -0.03, 0.03, 0.1), "thd": (-1.0, 0.0, 1.0)}
+#: settled iterates count as a fixed point of P or P^2 when this close (max norm)
+DIAGRAM_SETTLED_TOL = 1e-4
+#: returns simulated at k1 = k2 to see what a gait's state settles onto, and the longest
+#: period (in half-strides) looked for
+FATE_RETURNS, FATE_MAX_PERIOD = 120, 8
+
+
+def diagram_providers(system: HybridSystem, gaits: Mapping[str, GaitRecord], lo: float,
+                      settle: int = 40) -> list:
+    """Seed providers of the paper's diagram: the named gaits at ``lo``, then settling.
+
+    The named gaits (``gaits``, solved at ``k1 = lo``) come first so the families
+    they start carry the lowest ids; ``settle = 0`` leaves the settling provider out.
+    The settling provider simulates :data:`DIAGRAM_GRID` for ``settle`` returns at
+    each sample value and solves the states that settled onto a period-one or
+    period-two orbit.
+    """
+    from edubot_opt.orbit.transcription import TranscriptionOptions
+    from edubot_opt.study.diagram import SeedProvider
+
+    named = [r.solution for r in gaits.values() if r.found and r.solution is not None]
+    providers = [SeedProvider("named", lambda params: list(named), values=(float(lo),))]
+    if settle <= 0:
+        return providers
+    sim = SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0)
+    chart = system.require_section().chart_names
+    grid = [np.array(q) for q in itertools.product(*(DIAGRAM_GRID[c] for c in chart))]
+
+    def seeds(params):
+        rm = ReturnMap(system, params, options=sim)
+        found: list[tuple[int, np.ndarray]] = []
+        for q in grid:
+            it = rm.iterate(q, settle)
+            if len(it) < settle + 1 or not np.all(np.isfinite(it[-1])):
+                continue  # fell, rolled over or came to rest
+            period = next((k for k in (1, 2) if np.max(np.abs(it[-1] - it[-1 - k]))
+                           < DIAGRAM_SETTLED_TOL), None)
+            if period is None or any(k == period and np.max(np.abs(z - it[-1])) < 1e-3
+                                     for k, z in found):
+                continue
+            found.append((period, it[-1]))
+        out = []
+        for period, q in found:
+            try:
+                if period == 1:
+                    out.append(solve_gait(system, params, q))
+                    continue
+                # two half-strides without the mirror: the word of two returns
+                plain = ReturnMap(system, params, mirrored=False, options=sim)
+                word = plain.evaluate(q, crossings=2).events
+                out.append(solve_gait(system, params, q, sequence=word,
+                                      transcription=TranscriptionOptions(closing="periodic")))
+            except (ModelError, NoReturnError):
+                continue
+        return out
+
+    providers.append(SeedProvider(f"settle{settle}", seeds))
+    return providers
+
+
+def compute_diagram(system: HybridSystem, params: Mapping[str, float],
+                    gaits: Mapping[str, GaitRecord], lo: float, hi: float, samples: int = 3,
+                    settle: int = 40, path: str | os.PathLike | None = None,
+                    progress: Callable[[str], None] | None = None):
+    """Every gait family over ``k1`` in ``[lo, hi]`` (see ``study.diagram.collect_diagram``).
+
+    ``path``: a diagram file; an existing one of the same study is resumed (its
+    finished families kept) and the file is rewritten after every finished half.
+    """
+    from edubot_opt.continuation import ContinuationOptions
+    from edubot_opt.io.diagram_file import load_diagram, save_diagram
+    from edubot_opt.io.persistence import resume_branch
+    from edubot_opt.study.diagram import DiagramOptions, collect_diagram
+
+    options = DiagramOptions(samples=samples, continuation=ContinuationOptions(max_points=400))
+    previous = None
+    if path is not None and os.path.exists(path):
+        old = load_diagram(path)
+        same = (old.model == system.name and old.param == "k1" and (old.lo, old.hi) == (lo, hi)
+                and all(abs(old.params.get(k, v) - v) == 0 for k, v in params.items()
+                        if k != "k1"))
+        previous = old if same else None
+
+    def save(d) -> None:
+        if path is not None:
+            save_diagram(d, path, system)
+
+    def resume(branch, to, opt, on_point):
+        return resume_branch(branch, to=to, options=opt, on_point=on_point)
+
+    return collect_diagram(system, {**params, "k1": lo}, "k1", lo, hi,
+                           diagram_providers(system, gaits, lo, settle), options,
+                           previous=previous, resume=resume, progress=progress,
+                           on_change=save)
+
+
+class FateStatus(str, Enum):
+    """How a gait's state fared when simulated at another ``k1``."""
+
+    SETTLED = "settled"  #: onto a periodic orbit
+    NOT_SETTLED = "not_settled"  #: still moving, no period found
+    NO_RETURN = "no_return"  #: fell, rolled over or came to rest
+
+
+@dataclass(frozen=True)
+class GaitFate:
+    """What the state of a gait settles onto when simulated at another ``k1``.
+
+    Attributes
+    ----------
+    name
+        The gait whose touchdown state is the start (``'dominant'``, ...).
+    k1
+        Where it is simulated.
+    period
+        Period in half-strides of the settled orbit (``None``: did not settle).
+    returns
+        Returns simulated (fewer than asked: the robot fell or came to rest).
+    state
+        The last touchdown state (section chart).
+    max_abs_th
+        Largest ``|th|`` at the touchdowns of the settled cycle (rad).
+    message
+        The outcome in words.
+    """
+
+    name: str
+    k1: float
+    status: FateStatus
+    period: int | None
+    returns: int
+    state: np.ndarray
+    max_abs_th: float
+    message: str
+
+    @property
+    def success(self) -> bool:
+        return self.status is FateStatus.SETTLED
+
+
+def gait_fate(system: HybridSystem, params: Mapping[str, float], record: GaitRecord,
+              k1: float, returns: int = FATE_RETURNS) -> GaitFate:
+    """Simulate ``record``'s touchdown state at ``k1`` for ``returns`` returns; its period."""
+    pk = {**params, "k1": float(k1)}
+    rm = ReturnMap(system, pk, options=SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0))
+    it = rm.iterate(record.q0, returns)
+    n = len(it) - 1
+    th = list(system.require_section().chart_names).index("th")
+    if n < returns:
+        return GaitFate(record.name, float(k1), FateStatus.NO_RETURN, None, n, it[-1],
+                        math.nan, f"no return after {n} of {returns} returns (fell or came "
+                        "to rest)")
+    period = settled_period(it, DIAGRAM_SETTLED_TOL, window=2 * FATE_MAX_PERIOD,
+                            max_period=FATE_MAX_PERIOD)
+    if period is None:
+        return GaitFate(record.name, float(k1), FateStatus.NOT_SETTLED, None, n, it[-1],
+                        math.nan, f"not settled after {returns} returns (no period up to "
+                        f"{FATE_MAX_PERIOD} half-strides within {DIAGRAM_SETTLED_TOL:g})")
+    roll = float(np.max(np.abs(it[-period:, th])))
+    return GaitFate(record.name, float(k1), FateStatus.SETTLED, period, n, it[-1], roll,
+                    f"settles onto a period-{period} orbit (half-strides) within "
+                    f"{DIAGRAM_SETTLED_TOL:g} after {returns} returns; touchdown |th| up to "
+                    f"{roll:.4g} rad")
+
+
 # ------------------------------------------------------------------ everything
 @dataclass
 class PaperResults:
@@ -854,6 +1027,12 @@ class PaperResults:
     perturbations_shifted
         The Fig. 6 runs with every kick one touchdown later (the other phase of
         the stride), keyed by ``k1``.
+    diagram
+        Every gait family over ``k1`` in ``[k1, k2]``
+        (:class:`~edubot_opt.study.diagram.Diagram`; ``None`` in quick mode).
+    fates
+        What the state of each base gait settles onto at ``k1 = k2``
+        (:class:`GaitFate` by gait name; empty in quick mode).
     """
 
     preset: str
@@ -871,6 +1050,8 @@ class PaperResults:
     conservative_trajectory: GaitTrajectory | None = None
     sweep_suppressed: RollSweep | None = None
     perturbations_shifted: dict[float, PerturbationResult] = field(default_factory=dict)
+    diagram: object | None = None
+    fates: dict[str, GaitFate] = field(default_factory=dict)
 
 
 class _Timer:
@@ -912,11 +1093,14 @@ def _suppressed_seeds(dominant: GaitRecord, extra: bool) -> list[np.ndarray]:
 
 
 def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = False,
-                    log: Callable[[str], None] | None = None) -> PaperResults:
+                    log: Callable[[str], None] | None = None,
+                    diagram_file: str | os.PathLike | None = None) -> PaperResults:
     """Run every analysis of this module for ``preset`` (see :class:`PaperResults`).
 
     ``quick`` uses a coarser ``k1`` sweep (steps of 100 N/m instead of 50),
-    fewer seeds for the suppressed gait and no continuation.
+    fewer seeds for the suppressed gait, no continuation and no diagram.
+    ``diagram_file``: where the diagram over ``[k1, k2]`` is kept (an existing
+    file of the same study is resumed; see :func:`compute_diagram`).
     """
     say = log or (lambda s: None)
     name = preset if isinstance(preset, str) else "custom"
@@ -1032,9 +1216,21 @@ def compute_results(preset: str | Mapping[str, float] = "edubot", quick: bool = 
                 notes.append(f"continuation {br.label} from k1 = {params['k1']:g}: "
                              f"{br.status} ({len(br.points)} points; {br.message}); "
                              f"special points: {sps or 'none'}")
+    diagram = None
+    fates: dict[str, GaitFate] = {}
+    if not quick:
+        say("diagram over k1")
+        with _Timer(timings, "diagram"):
+            diagram = compute_diagram(damped, params, gaits, params["k1"], params["k2"],
+                                      path=diagram_file)
+            notes.append(f"diagram over k1 in [{params['k1']:g}, {params['k2']:g}]: "
+                         f"{diagram.status}: {diagram.message}")
+        with _Timer(timings, "fates at k1 = k2"):
+            fates = {n: gait_fate(damped, params, r, params["k2"])
+                     for n, r in gaits.items() if r.found}
     return PaperResults(name, params, quick, cons, gaits, sweep, trajectories, perturbations,
                         gaits_at, branches, timings, notes, conservative_trajectory, sweep_sup,
-                        perturbations_shifted)
+                        perturbations_shifted, diagram, fates)
 
 
 # ------------------------------------------------------------------ claims
@@ -1131,6 +1327,178 @@ def _claim_trend(sweep: RollSweep, k2: float) -> Claim:
                  + ev)
 
 
+def named_families(results: PaperResults) -> dict[str, object]:
+    """The diagram family each found base gait lies on, by gait name (``{}`` without diagram)."""
+    d = results.diagram
+    if d is None:
+        return {}
+    out = {}
+    found = [n for n, r in results.gaits.items() if r.found and r.solution is not None]
+    for i, name in enumerate(found, 1):
+        key = f"named@{d.lo:.12g}#{i}"
+        fam = next((f for f in d.branches if f.seed_key == key
+                    or any(m.get("key") == key for m in f.merged)), None)
+        if fam is not None:
+            out[name] = fam
+    return out
+
+
+def _stable_roll(fam) -> tuple[np.ndarray, np.ndarray]:
+    pts = [p for p in fam.points if p.stable and "max_abs_th" in (p.measures or {})]
+    return (np.array([p.param for p in pts], float),
+            np.array([p.measures["max_abs_th"] for p in pts], float))
+
+
+def roll_chain(results: PaperResults) -> list[tuple[object, np.ndarray, np.ndarray]]:
+    """The stable gaits the robot is on from ``k1`` to ``k2``, from the diagram.
+
+    The dominant family while it is stable, then, at every end, the stable
+    family that carries on nearest above it (only its part beyond the end).
+    Returns ``(family, k1 values, max roll)`` per stretch; ``[]`` without a
+    diagram or a dominant family.
+    """
+    fam = named_families(results).get("dominant")
+    if fam is None:
+        return []
+    k, r = _stable_roll(fam)
+    if not len(k):
+        return []
+    chain = [(fam, k, r)]
+    used = {fam.id}
+    while True:
+        end = chain[-1][1][-1]
+        best = None
+        for other in results.diagram.branches:
+            if other.id in used:
+                continue
+            ko, ro = _stable_roll(other)
+            keep = ko > end
+            if not np.any(keep):
+                continue
+            if best is None or ko[keep][0] < best[1][0]:
+                best = (other, ko[keep], ro[keep])
+        if best is None:
+            return chain
+        chain.append(best)
+        used.add(best[0].id)
+
+
+def _stretches(rises) -> list[tuple[float, float, float, float]]:
+    """Consecutive rises merged into stretches ``(k_a, k_b, roll_a, roll_b)``."""
+    out: list[list[float]] = []
+    for ka, kb, ra, rb in rises:
+        if out and out[-1][1] == ka:
+            out[-1][1], out[-1][3] = kb, rb
+        else:
+            out.append([ka, kb, ra, rb])
+    return [tuple(s) for s in out]
+
+
+def _claim_trend_diagram(results: PaperResults) -> Claim | None:
+    """Claim (iv) over the whole range from the diagram's branches (``None``: no diagram)."""
+    s = "the maximum roll decreases as k1 -> k2"
+    chain = roll_chain(results)
+    if not chain:
+        return None
+    k2 = results.params["k2"]
+    parts = []
+    for i, (fam, k, r) in enumerate(chain):
+        how = "the dominant family" if i == 0 else "then"
+        parts.append(f"{how} {fam.label} (stable, k1 = {k[0]:.6g}..{k[-1]:.6g}): "
+                     f"{r[0]:.4g} -> {r[-1]:.4g} rad")
+    # a family taking over within the previous one's range leaves no gap
+    gaps = [(a[1][-1], b[1][0]) for a, b in zip(chain, chain[1:], strict=False)
+            if _stable_roll(b[0])[0][0] > a[1][-1]]
+    k = np.concatenate([c[1] for c in chain])
+    r = np.concatenate([c[2] for c in chain])
+    tr = roll_trend(k, r)
+    ev = "; ".join(parts)
+    ev += (f"; least-squares slope {100 * tr.slope:.3g} rad per 100 N/m over k1 = "
+           f"{tr.k_range[0]:.6g}..{tr.k_range[1]:.6g} ({tr.n} stable points of "
+           f"{len(chain)} families; k2 = {k2:g})")
+    if gaps:
+        ev += "; no stable period-one or -two family on " + ", ".join(
+            f"k1 = {a:.6g}..{b:.6g}" for a, b in gaps)
+    if k[-1] < k2 - 1e-6 * k2:
+        ev += f"; none beyond k1 = {k[-1]:.6g}"
+    fate = results.fates.get("dominant")
+    if fate is not None:
+        ev += f"; at k1 = k2 the dominant gait's state {fate.message}"
+    if tr.n < 3:
+        return Claim("iv", s, "undetermined", f"only {tr.n} stable points; " + ev)
+    if tr.slope >= 0:
+        return Claim("iv", s, "fails", ev)
+    if tr.monotone:
+        return Claim("iv", s, "holds", ev)
+    # along continued branches a rise is the orbit's, not a sampling artefact: it fails there
+    where = "; ".join(f"rises {ra:.4g} -> {rb:.4g} rad from k1 = {ka:.6g} to {kb:.6g}"
+                      for ka, kb, ra, rb in _stretches(tr.rises))
+    return Claim("iv", s, "fails", f"the roll rises: {where}; " + ev)
+
+
+def family_lines(results: PaperResults) -> list[str]:
+    """One Markdown bullet per diagram family: word, period, range, stability, ends."""
+    d = results.diagram
+    if d is None:
+        return []
+    names = {fam.id: n for n, fam in named_families(results).items()}
+    lines = []
+    for fam in d.branches:
+        pts = fam.points
+        if not pts:
+            continue
+        who = f" (the {names[fam.id]} gait)" if fam.id in names else ""
+        words = " / ".join(" ".join(w) for w in fam.words)
+        stab = ", ".join(f"{'stable' if g['stable'] else 'unstable'} {g['from']:.6g}.."
+                         f"{g['to']:.6g}" for g in fam.stability)
+        ends = []
+        for direction in ("down", "up"):
+            h = fam.halves.get(direction)
+            if h is None or not h.points:
+                continue
+            ends.append(f"{direction} at k1 = {h.points[-1].param:.6g}: {h.status} "
+                        f"({' '.join(h.message.split())})")
+        lines.append(f"family {fam.id}{who}: word {words}; {fam.period} half-stride(s); "
+                     f"k1 = {min(p.param for p in pts):.6g}..{max(p.param for p in pts):.6g}; "
+                     f"{stab}; origin {fam.origin}; ends: " + "; ".join(ends))
+    return lines
+
+
+def fate_lines(results: PaperResults) -> list[str]:
+    """The fate of each base gait at ``k1 = k2``: where its family ends and what it settles onto."""
+    d = results.diagram
+    if d is None:
+        return []
+    k2 = results.params["k2"]
+    fams = named_families(results)
+    tol = 1e-6 * max(1.0, abs(k2))
+    lines = []
+    for name, rec in results.gaits.items():
+        if not rec.found:
+            lines.append(f"the {name} gait: not found at k1 = {results.params['k1']:g}")
+            continue
+        fam = fams.get(name)
+        text = f"the {name} gait"
+        if fam is None:
+            text += ": no diagram family"
+        else:
+            up = fam.halves.get("up")
+            top = max(p.param for p in fam.points)
+            if up is not None and top >= k2 - tol:
+                text += f" (family {fam.id}) reaches k1 = k2 = {k2:g}"
+            elif up is not None:
+                text += (f" (family {fam.id}) ends at k1 = {top:.6g} ({up.status}: "
+                         f"{' '.join(up.message.split())})")
+        fate = results.fates.get(name)
+        if fate is not None:
+            text += f"; at k1 = k2 = {k2:g} its touchdown state {fate.message}"
+        lines.append(text)
+    at_k2 = [f for f in d.branches if f.points and max(p.param for p in f.points) >= k2 - tol]
+    lines.append("families reaching k1 = k2: " + (", ".join(f.label for f in at_k2)
+                                                  if at_k2 else "none of period one or two"))
+    return lines
+
+
 def _run_text(k1: float, run: PerturbationResult) -> str:
     """One line for the run, then one indented line per stretch (see :class:`Claim`)."""
     segs = []
@@ -1218,7 +1586,10 @@ def evaluate_claims(results: PaperResults) -> list[Claim]:
     (iv) holds when the largest roll of the stable dominant gaits of the sweep
     never rises (0.05 deg = 8.7e-4 rad slack) and its least-squares slope is negative, fails
     when the slope is not negative, undetermined when mixed or fewer than three
-    gaits; (v) holds when every stretch after a kick at the first ``k1`` settles
+    gaits; with a diagram (full mode) it is judged over the whole range instead,
+    along :func:`roll_chain` (the stable dominant family, then each stable family
+    taking over): a rise along these continued branches fails, saying where; (v) holds when
+    every stretch after a kick at the first ``k1`` settles
     to the gait kind it started on and the stretches at the second ``k1`` include
     both kinds (kinds by the spring landing first, as the paper tells its gaits
     apart; exact fixed points in the evidence), for the paper's kick touchdowns (the evidence
@@ -1228,6 +1599,6 @@ def evaluate_claims(results: PaperResults) -> list[Claim]:
         _claim_conservative(results.conservative),
         _claim_two_gaits(results.gaits, results.params),
         _claim_tilt(results.gaits, results.sweep),
-        _claim_trend(results.sweep, results.params["k2"]),
+        _claim_trend_diagram(results) or _claim_trend(results.sweep, results.params["k2"]),
         _claim_perturbations(results.perturbations, results.perturbations_shifted),
     ]
