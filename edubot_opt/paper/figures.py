@@ -49,8 +49,11 @@ from edubot_opt.paper.analysis import (
     RollSweep,
     compute_results,
     evaluate_claims,
+    family_lines,
+    fate_lines,
 )
 from edubot_opt.viz.branch import save_figure
+from edubot_opt.viz.diagram import plot_diagram_max_roll, plot_diagram_states
 
 __all__ = [
     "TABLE1_CSV", "ROBOT_K2", "Table1", "load_table1", "plot_roll_height",
@@ -553,6 +556,16 @@ class FiguresResult:
     omitted: list[str] = field(default_factory=list)
 
 
+#: the diagram of a full run, kept beside the figures (a re-run resumes it)
+DIAGRAM_FILE = "diagram_k1.json"
+
+
+@functools.cache
+def _DAMPED():
+    """The damped model, for the names and units of a diagram's figures."""
+    return edubot_model("damped")
+
+
 #: figure stem -> caption in the summary
 CAPTIONS = {
     "fig3_roll_height": "Fig. 3 (model part): roll and height over three strides of the "
@@ -565,6 +578,11 @@ CAPTIONS = {
     "fig7_touchdown_state": "Fig. 7 (sweep): touchdown state of the dominant gait against k1",
     "fig7_bifurcation": "Fig. 7 (continuation): bifurcation diagram in k1",
     "fig8_roll_vs_k1": "Fig. 8: roll over a stride at several k1 and the largest roll",
+    "fig7_diagram": "Fig. 7 (diagram): touchdown th and thd of every gait family against k1 "
+                    "over [k1, k2] (stable solid, unstable dashed; special points and ends "
+                    "marked; each family by its word and period)",
+    "fig8_diagram_max_roll": "Fig. 8 (diagram): largest roll over the orbit of every gait "
+                             "family against k1 over [k1, k2]",
     "fig9_leg_forces": "Fig. 9: individual leg forces (force-plate view); the short negative "
                        "forces before each liftoff are the model's: the leg leaves the ground "
                        "at its rest length (zero spring force) while still extending, so the "
@@ -617,6 +635,13 @@ def summary_markdown(results: PaperResults, claims: Sequence[Claim],
             src = "paper: the simulations of Figs. 5-7 (set here)"
         unit = units.get(name, "") or "1"  # a unitless ratio (gamma)
         lines.append(f"| {name} | {v:.6g} | {unit} | {_cell(src)} |")
+    if results.diagram is not None:
+        d = results.diagram
+        lines += ["", "## k1 -> k2", "",
+                  f"Every gait family over k1 in [{d.lo:g}, {d.hi:g}] (`edubot-opt diagram`; "
+                  f"{d.status}: {_cell(d.message)}):", ""]
+        lines += [f"- {_cell(t)}" for t in family_lines(results)]
+        lines += ["", "At k1 = k2:", ""] + [f"- {_cell(t)}" for t in fate_lines(results)]
     all_notes = list(results.notes) + list(notes)
     for k1, run in results.perturbations.items():
         all_notes += [f"perturbations at k1 = {k1:g}: {n}" for n in run.notes]
@@ -673,7 +698,8 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if results is None:
-        results = compute_results(preset, quick=quick, log=log)
+        results = compute_results(preset, quick=quick, log=log,
+                                  diagram_file=None if quick else out / DIAGRAM_FILE)
         timings["analysis (total)"] = time.perf_counter() - t0
     timings = {**results.timings, **timings}
     t1 = time.perf_counter()
@@ -696,10 +722,15 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
     if results.perturbations_shifted:
         figs["fig6_perturbations_other_phase"] = plot_perturbations(
             results.perturbations_shifted)
+    if results.diagram is not None and results.diagram.branches:
+        # full mode: Figs. 7 and 8 from every family over the whole range
+        figs["fig7_diagram"] = plot_diagram_states(results.diagram, ("th", "thd"), _DAMPED())
     figs["fig7_touchdown_state"] = plot_touchdown_state(results.sweep)
     bf_figs, bf_notes = _bifurcation_figures(results)
     figs.update(bf_figs)
     notes += bf_notes
+    if results.diagram is not None and results.diagram.branches:
+        figs["fig8_diagram_max_roll"] = plot_diagram_max_roll(results.diagram, system=_DAMPED())
     figs["fig8_roll_vs_k1"] = plot_roll_vs_k1(results.trajectories, results.sweep,
                                               results.branches)
     figs["fig9_leg_forces"] = plot_leg_forces(_force_trajectories(results))

@@ -28,7 +28,7 @@ from edubot_opt.viz.branch import (
     _new_axes,
 )
 
-__all__ = ["plot_diagram", "plot_diagram_max_roll"]
+__all__ = ["plot_diagram", "plot_diagram_max_roll", "plot_diagram_states"]
 
 #: marker of the end of a half (where it left the range, joined a family or ended)
 END_MARKER = "o"
@@ -51,7 +51,19 @@ def _label_at(ax, fam, value, color) -> None:
                 fontsize=7, color=color)
 
 
-def _legend(ax, seen: set) -> None:
+def _wrapped(label: str, width: int = 48) -> str:
+    """A family label broken between events so a long word fits beside the axes."""
+    lines, cur = [], ""
+    for tok in label.split(" "):
+        if cur and len(cur) + 1 + len(tok) > width:
+            lines.append(cur)
+            cur = "    " + tok
+        else:
+            cur = f"{cur} {tok}" if cur else tok
+    return "\n".join([*lines, cur])
+
+
+def _legend(ax, seen: set, families=()) -> None:
     handles = [Line2D([], [], color="0.3", linestyle="-"),
                Line2D([], [], color="0.3", linestyle="--"),
                Line2D([], [], linestyle="none", marker=END_MARKER, markersize=6,
@@ -62,7 +74,10 @@ def _legend(ax, seen: set) -> None:
             handles.append(Line2D([], [], linestyle="none", marker=marker, markersize=7,
                                   markerfacecolor="white", markeredgecolor="0.3"))
             labels.append(text)
-    ax.legend(handles, labels, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+    for fam, color in families:  # each family by its word and period
+        handles.append(Line2D([], [], color=color, linewidth=2.0))
+        labels.append(_wrapped(fam.label))
+    ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
               borderaxespad=0.0, frameon=False)
 
 
@@ -71,7 +86,8 @@ def _draw(ax, diagram: Diagram, value) -> set:
     for fam, color, halves in _halves(diagram):
         for h in halves:
             mu, y, stable = _curve(h, value)
-            _draw_branch(ax, mu, y, stable, color, None)
+            # the lines carry the family's label (the legend entries are built by _legend)
+            _draw_branch(ax, mu, y, stable, color, fam.label)
             _mark_specials(ax, h, value, color, seen, None)
             end = h.points[-1]
             v = value(end)
@@ -121,7 +137,7 @@ def plot_diagram(diagram: Diagram, coordinate: str | None = None, ax=None,
                 f"({len(diagram.branches)} branches)", fontsize=10)
     a.grid(True, alpha=0.3)
     a.margins(x=0.04, y=0.1)
-    _legend(a, seen)
+    _legend(a, seen, [(f, c) for f, c, _ in _halves(diagram)])
     return fig
 
 
@@ -146,7 +162,7 @@ def plot_diagram_max_roll(diagram: Diagram, ax=None, system: HybridSystem | None
             mu = np.array([p.param for p in pts])
             y = np.array([p.measures[key] for p in pts])
             st = np.array([bool(p.stable) for p in pts])
-            _draw_branch(a, mu, y, st, color, None)
+            _draw_branch(a, mu, y, st, color, fam.label)
             order = np.argsort(mu)
 
             def interp(pt, mu=mu[order], y=y[order]):
@@ -167,5 +183,20 @@ def plot_diagram_max_roll(diagram: Diagram, ax=None, system: HybridSystem | None
                 f"[{diagram.lo:g}, {diagram.hi:g}]", fontsize=10)
     a.grid(True, alpha=0.3)
     a.margins(x=0.04, y=0.1)
-    _legend(a, seen)
+    _legend(a, seen, [(f, c) for f, c, _ in _halves(diagram)])
+    return fig
+
+
+def plot_diagram_states(diagram: Diagram, coordinates=("th", "thd"),
+                        system: HybridSystem | None = None) -> Figure:
+    """Several touchdown coordinates of every family, one panel each (the paper's Fig. 7).
+
+    Each panel is :func:`plot_diagram` of one coordinate; the title is kept on
+    the first panel only.
+    """
+    fig, axes = _new_axes(len(coordinates), None, height=3.4)
+    for i, (c, a) in enumerate(zip(coordinates, axes, strict=True)):
+        plot_diagram(diagram, c, ax=a, system=system)
+        if i:
+            a.set_title("")
     return fig
