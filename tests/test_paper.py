@@ -490,3 +490,115 @@ def test_make_figures_quick_end_to_end(tmp_path):
     assert dom.found and np.allclose(dom.q0, EDUBOT_DOMINANT_Q, atol=1e-7)
     assert fr.results.perturbations[1000.0].segments[0].label == "dominant"
     assert (tmp_path / "summary.md").exists()
+
+
+# ------------------------------------------------------------------ the diagram (full mode)
+@pytest.fixture(scope="module")
+def short_diagram(damped, params, dominant):
+    """The diagram machinery of full mode over a short range (named gaits only: seconds)."""
+    from edubot_opt.paper.analysis import compute_diagram
+
+    gaits = {"dominant": GaitRecord.from_solution("dominant", dominant, params)}
+    d = compute_diagram(damped, params, gaits, 1000.0, 1030.0, samples=1, settle=0)
+    return d, gaits
+
+
+def _diagram_results(short_diagram, params, **changes):
+    d, gaits = short_diagram
+    from edubot_opt.paper.analysis import FateStatus, GaitFate
+
+    fate = GaitFate("dominant", 2000.0, FateStatus.SETTLED, 3, 120, np.zeros(3), 0.018,
+                    "settles onto a period-3 orbit (half-strides)")
+    base = dict(quick=False, params=dict(params), diagram=d,
+                gaits={**gaits, "suppressed": _record("suppressed", 1000, 0, found=False)},
+                fates={"dominant": fate})
+    base.update(changes)
+    return _results(**base)
+
+
+def _labelled_lines(fig):
+    return [(ln.get_label(), ln.get_linestyle()) for ax in fig.axes for ln in ax.get_lines()
+            if not ln.get_label().startswith("_")]
+
+
+def test_diagram_of_full_mode_follows_the_dominant_family(short_diagram, params):
+    d, _ = short_diagram
+    assert d.success, d.message
+    fam = d.branches[0]
+    assert fam.seed_key == "named@1000#1" and fam.period == 1
+    ks = [p.param for p in fam.points]
+    assert min(ks) == pytest.approx(1000.0) and max(ks) == pytest.approx(1030.0, abs=1e-6)
+    assert all("max_abs_th" in p.measures for p in fam.points)
+    res = _diagram_results(short_diagram, params)
+    iv = {c.key: c for c in evaluate_claims(res)}["iv"]
+    # judged along the branch (its points), not from the four-gait synthetic sweep
+    assert "the dominant family #1 P1: TD1 TD2" in iv.evidence
+    assert "k1 = 1000..1030" in iv.evidence and "period-3" in iv.evidence
+    assert "none beyond k1 = 1030" in iv.evidence
+    # at the edubot preset the roll of the dominant gait grows from k1 = 1000 (0.214 rad)
+    # to 1030 (0.217 rad): along a continued branch that is a failure, located
+    assert iv.verdict == "fails" and "the roll rises:" in iv.evidence, iv.evidence
+
+
+def test_figures_7_and_8_are_drawn_from_branches(short_diagram, params, tmp_path):
+    from edubot_opt.paper.figures import plot_diagram_max_roll, plot_diagram_states
+
+    d, _ = short_diagram
+    fig7 = plot_diagram_states(d, ("th", "thd"))
+    lines = _labelled_lines(fig7)
+    assert len(fig7.axes) == 2
+    word = " ".join(d.branches[0].words[0])
+    # a branch's lines carry its word and period; the sampled sweep's would not
+    assert lines and all(lab.startswith("#1 P1: ") and word in lab for lab, _ in lines)
+    assert {ls for _, ls in lines} == {"-"}  # stable over 1000..1030
+    assert [a.get_ylabel() for a in fig7.axes] == ["touchdown th [rad]", "touchdown thd [rad/s]"]
+    # unstable stretches are dashed: mark the last points of the up half unstable
+    up = d.branches[0].halves["up"]
+    saved = [p.stable for p in up.points]
+    try:
+        for p in up.points[len(up.points) // 2:]:
+            p.stable = False
+        styles = {ls for _, ls in _labelled_lines(plot_diagram_max_roll(d))}
+        assert styles == {"-", "--"}
+    finally:
+        for p, s in zip(up.points, saved, strict=True):
+            p.stable = s
+    res = _diagram_results(short_diagram, params)
+    fr = make_figures(tmp_path / "out", quick=False, results=res, formats=("png",), dpi=40)
+    assert "fig7_diagram" in fr.files and "fig8_diagram_max_roll" in fr.files
+    text = fr.summary.read_text()
+    assert "## k1 -> k2" in text
+    assert "family 1 (the dominant gait): word TD1 TD2" in text
+    assert "k1 = 1000..1030" in text and "stable 1000..1030" in text
+    assert "the dominant gait (family 1) reaches" not in text  # 1030 is not k2 = 2000
+    assert "its touchdown state settles onto a period-3 orbit" in text
+
+
+def test_claim_iv_over_the_diagram_says_where_the_roll_rises(short_diagram, params):
+    d, _ = short_diagram
+    fam = d.branches[0]
+    pts = fam.points
+    saved = [dict(p.measures) for p in pts]
+    def claim(roll):
+        for p in pts:
+            p.measures["max_abs_th"] = roll(p.param)
+        return {c.key: c for c in evaluate_claims(_diagram_results(short_diagram, params))}["iv"]
+
+    try:
+        falling = claim(lambda k: 0.2 - 1e-3 * (k - 1000.0))
+        # falling to 1020, then rising by 0.01 rad per N/m
+        rising = claim(lambda k: 0.2 - 1e-3 * (k - 1000.0) + 0.011 * max(0.0, k - 1020.0))
+    finally:
+        for p, m in zip(pts, saved, strict=True):
+            p.measures = m
+    assert falling.verdict == "holds", falling.evidence
+    assert "0.2 -> 0.17 rad" in falling.evidence
+    assert rising.verdict == "fails" and "the roll rises:" in rising.evidence
+    assert "to 1030" in rising.evidence and "rises" not in falling.evidence
+
+
+def test_quick_results_have_no_diagram_and_keep_the_sampled_claim():
+    res = _results()
+    assert res.diagram is None and res.fates == {}
+    iv = {c.key: c for c in evaluate_claims(res)}["iv"]
+    assert "least-squares slope" in iv.evidence and "dominant family" not in iv.evidence

@@ -1383,15 +1383,27 @@ def roll_chain(results: PaperResults) -> list[tuple[object, np.ndarray, np.ndarr
         used.add(best[0].id)
 
 
-def _stretches(rises) -> list[tuple[float, float, float, float]]:
-    """Consecutive rises merged into stretches ``(k_a, k_b, roll_a, roll_b)``."""
-    out: list[list[float]] = []
-    for ka, kb, ra, rb in rises:
-        if out and out[-1][1] == ka:
-            out[-1][1], out[-1][3] = kb, rb
-        else:
-            out.append([ka, kb, ra, rb])
-    return [tuple(s) for s in out]
+def _rises(k: np.ndarray, r: np.ndarray, tol: float = ROLL_RISE_TOL
+           ) -> list[tuple[float, float, float, float]]:
+    """Stretches where ``r`` climbs more than ``tol`` above its lowest value so far.
+
+    ``(k_a, k_b, r_a, r_b)``: from the lowest point before the rise to its peak.
+    Branch points are close together, so a slack per step (as for the sweep)
+    would let a steady climb through; the slack is against the running minimum.
+    """
+    out = []
+    i_min, cur = 0, None
+    for j in range(1, len(k)):
+        if r[j] < r[i_min]:
+            if cur is not None:
+                out.append(cur)
+                cur = None
+            i_min = j
+        elif r[j] - r[i_min] > tol and (cur is None or r[j] > cur[3]):
+            cur = (float(k[i_min]), float(k[j]), float(r[i_min]), float(r[j]))
+    if cur is not None:
+        out.append(cur)
+    return out
 
 
 def _claim_trend_diagram(results: PaperResults) -> Claim | None:
@@ -1426,14 +1438,13 @@ def _claim_trend_diagram(results: PaperResults) -> Claim | None:
         ev += f"; at k1 = k2 the dominant gait's state {fate.message}"
     if tr.n < 3:
         return Claim("iv", s, "undetermined", f"only {tr.n} stable points; " + ev)
-    if tr.slope >= 0:
-        return Claim("iv", s, "fails", ev)
-    if tr.monotone:
+    rises = _rises(k, r)
+    if not rises and tr.slope < 0:
         return Claim("iv", s, "holds", ev)
     # along continued branches a rise is the orbit's, not a sampling artefact: it fails there
-    where = "; ".join(f"rises {ra:.4g} -> {rb:.4g} rad from k1 = {ka:.6g} to {kb:.6g}"
-                      for ka, kb, ra, rb in _stretches(tr.rises))
-    return Claim("iv", s, "fails", f"the roll rises: {where}; " + ev)
+    where = "; ".join(f"{ra:.4g} -> {rb:.4g} rad from k1 = {ka:.6g} to {kb:.6g}"
+                      for ka, kb, ra, rb in rises)
+    return Claim("iv", s, "fails", (f"the roll rises: {where}; " if where else "") + ev)
 
 
 def family_lines(results: PaperResults) -> list[str]:
