@@ -1447,6 +1447,14 @@ def _claim_trend_diagram(results: PaperResults) -> Claim | None:
     return Claim("iv", s, "fails", (f"the roll rises: {where}; " if where else "") + ev)
 
 
+def _end_at(half) -> float:
+    """Where a half ends: its located final sequence change, else its last point."""
+    last = half.points[-1].param
+    sp = next((x for x in reversed(half.special_points) if x.type == "sequence_change"
+               and not x.info.get("continued")), None)
+    return float(sp.param) if sp is not None else float(last)
+
+
 def family_lines(results: PaperResults) -> list[str]:
     """One Markdown bullet per diagram family: word, period, range, stability, ends."""
     d = results.diagram
@@ -1467,7 +1475,7 @@ def family_lines(results: PaperResults) -> list[str]:
             h = fam.halves.get(direction)
             if h is None or not h.points:
                 continue
-            ends.append(f"{direction} at k1 = {h.points[-1].param:.6g}: {h.status} "
+            ends.append(f"{direction} at k1 = {_end_at(h):.10g}: {h.status} "
                         f"({' '.join(h.message.split())})")
         lines.append(f"family {fam.id}{who}: word {words}; {fam.period} half-stride(s); "
                      f"k1 = {min(p.param for p in pts):.6g}..{max(p.param for p in pts):.6g}; "
@@ -1498,7 +1506,7 @@ def fate_lines(results: PaperResults) -> list[str]:
             if up is not None and top >= k2 - tol:
                 text += f" (family {fam.id}) reaches k1 = k2 = {k2:g}"
             elif up is not None:
-                text += (f" (family {fam.id}) ends at k1 = {top:.6g} ({up.status}: "
+                text += (f" (family {fam.id}) ends at k1 = {_end_at(up):.10g} ({up.status}: "
                          f"{' '.join(up.message.split())})")
         fate = results.fates.get(name)
         if fate is not None:
