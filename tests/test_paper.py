@@ -475,7 +475,9 @@ def test_make_figures_from_results(tmp_path):
                  "fig8_roll_vs_k1", "fig9_leg_forces", "table1_comparison"):
         assert stem in fr.files
     assert [c.key for c in fr.claims] == ["i", "ii", "iii", "iv", "v"]
-    assert "bifurcation diagram skipped" in text
+    # quick mode computes no branch by design (6aba664): listed as left out, not as skipped
+    assert "left out by design: bifurcation diagram" in text
+    assert "bifurcation diagram skipped" not in text
     assert not list((tmp_path / "out").glob(".*tmp"))
 
 
@@ -521,6 +523,12 @@ def _labelled_lines(fig):
             if not ln.get_label().startswith("_")]
 
 
+def _curve_styles(fig):
+    """Line styles of the drawn curves (markers of special points and ends left out)."""
+    return {ln.get_linestyle() for ax in fig.axes for ln in ax.get_lines()
+            if len(ln.get_xdata()) > 1}
+
+
 def test_diagram_of_full_mode_follows_the_dominant_family(short_diagram, params):
     d, _ = short_diagram
     assert d.success, d.message
@@ -550,7 +558,7 @@ def test_figures_7_and_8_are_drawn_from_branches(short_diagram, params, tmp_path
     word = " ".join(d.branches[0].words[0])
     # a branch's lines carry its word and period; the sampled sweep's would not
     assert lines and all(lab.startswith("#1 P1: ") and word in lab for lab, _ in lines)
-    assert {ls for _, ls in lines} == {"-"}  # stable over 1000..1030
+    assert _curve_styles(fig7) == {"-"}  # stable over 1000..1030
     assert [a.get_ylabel() for a in fig7.axes] == ["touchdown th [rad]", "touchdown thd [rad/s]"]
     # unstable stretches are dashed: mark the last points of the up half unstable
     up = d.branches[0].halves["up"]
@@ -558,8 +566,7 @@ def test_figures_7_and_8_are_drawn_from_branches(short_diagram, params, tmp_path
     try:
         for p in up.points[len(up.points) // 2:]:
             p.stable = False
-        styles = {ls for _, ls in _labelled_lines(plot_diagram_max_roll(d))}
-        assert styles == {"-", "--"}
+        assert _curve_styles(plot_diagram_max_roll(d)) == {"-", "--"}
     finally:
         for p, s in zip(up.points, saved, strict=True):
             p.stable = s
