@@ -609,3 +609,18 @@ def test_quick_results_have_no_diagram_and_keep_the_sampled_claim():
     assert res.diagram is None and res.fates == {}
     iv = {c.key: c for c in evaluate_claims(res)}["iv"]
     assert "least-squares slope" in iv.evidence and "dominant family" not in iv.evidence
+
+
+def test_gait_fate_finds_the_period_the_state_settles_onto(damped, params, dominant):
+    from edubot_opt.paper.analysis import FateStatus, gait_fate
+
+    rec = GaitRecord.from_solution("dominant", dominant, params)
+    assert rec.stable
+    fate = gait_fate(damped, params, rec, 1000.0, returns=40)
+    # the stable dominant gait's own fixed point stays put: period one
+    assert fate.success and fate.status is FateStatus.SETTLED and fate.period == 1
+    assert fate.max_abs_th == pytest.approx(abs(rec.q0[1]), abs=1e-6)
+    assert "period-1" in fate.message
+    fell = gait_fate(damped, params, dataclasses.replace(rec, q0=np.array([-0.59, 0.9, 40.0])),
+                     1000.0, returns=40)
+    assert not fell.success and fell.period is None and fell.status is not FateStatus.SETTLED

@@ -677,7 +677,11 @@ def make_figures(out_dir: str | os.PathLike, quick: bool = False, preset: str = 
     out_dir
         Output directory (created if missing).
     quick
-        Coarser sweep, fewer seeds, no continuation (for CI).
+        Coarser sweep, fewer seeds, no continuation and no diagram (for CI). A
+        full run also computes the diagram over ``k1`` in ``[k1, k2]``, kept in
+        ``out_dir/diagram_k1.json`` (a re-run resumes it), and draws Figs. 7
+        and 8 from its branches (``fig7_diagram``, ``fig8_diagram_max_roll``)
+        beside the sampled ones.
     preset
         Parameter preset name (default ``edubot-paper``, calibrated to the paper's
         claims; ``edubot``: the starting values of ``docs/model.md``); ``k1 = 1000``, ``k2 = 2000``
