@@ -17,7 +17,9 @@ Hooks: the vector-field figures (Figs. 4-5) are drawn when
 :mod:`edubot_opt.study.vectorfield` provides ``vector_field`` and
 ``plot_vector_field``, the bifurcation diagram (Fig. 7 from a continuation)
 when continuation branches were computed (not in quick mode); otherwise the
-summary says what was skipped and why.
+summary says what was skipped and why. A full run also draws Figs. 7 and 8
+from the diagram of every gait family over ``[k1, k2]``
+(:mod:`edubot_opt.viz.diagram`) and adds the section "k1 -> k2" to the summary.
 """
 
 from __future__ import annotations
