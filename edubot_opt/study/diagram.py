@@ -60,8 +60,12 @@ __all__ = ["SeedProvider", "DiagramOptions", "DiagramStatus", "DiagramBranch", "
 JUMP_TOL = 1e-3
 
 #: branch statuses after which a half is not continued again
+# the typed ends of a sequence change are final too: resuming one would re-solve a last
+# point that is no longer admissible beyond the change
 _FINISHED = (BranchStatus.COMPLETED, BranchStatus.MAX_POINTS, BranchStatus.ENDED,
-             BranchStatus.FOLD, BranchStatus.STALLED, BranchStatus.INACCURATE)
+             BranchStatus.FOLD, BranchStatus.STALLED, BranchStatus.INACCURATE,
+             BranchStatus.NONSMOOTH_FOLD, BranchStatus.RETURN_MAP_DISCONTINUITY,
+             BranchStatus.NO_ORBIT_BEYOND)
 
 
 @dataclass(frozen=True)
