@@ -624,3 +624,21 @@ def test_gait_fate_finds_the_period_the_state_settles_onto(damped, params, domin
     fell = gait_fate(damped, params, dataclasses.replace(rec, q0=np.array([-0.59, 0.9, 40.0])),
                      1000.0, returns=40)
     assert not fell.success and fell.period is None and fell.status is not FateStatus.SETTLED
+
+
+def test_a_family_ended_by_a_typed_sequence_change_is_finished(short_diagram):
+    """A full run's diagram file is resumed: its typed ends must not be continued again."""
+    from edubot_opt.continuation import BranchStatus
+
+    fam = short_diagram[0].branches[0]
+    up = fam.halves["up"]
+    old = up.status
+    try:
+        for status in (BranchStatus.RETURN_MAP_DISCONTINUITY, BranchStatus.NONSMOOTH_FOLD,
+                       BranchStatus.NO_ORBIT_BEYOND):
+            up.status = status
+            assert fam.finished, status
+        up.status = BranchStatus.RUNNING
+        assert not fam.finished
+    finally:
+        up.status = old
