@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from edubot_opt_problems.edubot import SETTLE_GRID as EDUBOT_GRID  # noqa: E402
 from plain_edubot import PlainReturnMap  # noqa: E402
 from scipy.optimize import root  # noqa: E402
 
-from edubot_opt.cli.diagram import EDUBOT_GRID  # noqa: E402
 from edubot_opt.cli.main import main  # noqa: E402
 from edubot_opt.model.presets import get_preset  # noqa: E402
 

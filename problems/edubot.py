@@ -607,6 +607,11 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
     return replace(best, success=False, message=msg)
 
 
+#: start states (chart hd, th, thd) for settling searches of the diagram: both spring
+#: assignments' sides of the roll, level and rolling touchdowns
+SETTLE_GRID = {"hd": (-0.59, -0.3), "th": (-0.1, -0.03, 0.03, 0.1), "thd": (-1.0, 0.0, 1.0)}
+
+
 def edubot_gait_from_seeds(system: HybridSystem, params, gait: str, energy: float | None = None,
                            **kw):
     """:func:`edubot_gait` with its seeds only (``search=False``).

@@ -64,11 +64,6 @@ exit codes:
 #: factories ``factory(setup, lo, hi) -> SeedProvider | None`` called for every diagram
 _EXTRA_PROVIDERS: list[Callable] = []
 
-#: EduBot start grid: touchdown rate, roll and roll rate (both spring assignments' sides)
-EDUBOT_GRID = {"hd": (-0.59, -0.3), "th": (-0.1, -0.03, 0.03, 0.1), "thd": (-1.0, 0.0, 1.0)}
-#: settled iterates count as a fixed point (of P or P^2) when this close (max norm); the
-#: BVP solve then converges onto it from there
-SETTLED_TOL = 1e-4
 
 
 def register_seed_provider(factory: Callable) -> Callable:
@@ -104,7 +99,9 @@ def _grid(setup: ModelSetup, params) -> list[np.ndarray]:
     """Start states of the settling grid."""
     chart = setup.system.require_section().chart_names
     if setup.is_edubot:
-        return [np.array(q) for q in itertools.product(*(EDUBOT_GRID[c] for c in chart))]
+        from edubot_opt_problems.edubot import SETTLE_GRID
+
+        return [np.array(q) for q in itertools.product(*(SETTLE_GRID[c] for c in chart))]
     q0 = setup.entry.start_state(params)
     if q0 is None:
         return []
@@ -114,46 +111,15 @@ def _grid(setup: ModelSetup, params) -> list[np.ndarray]:
 
 def settle_provider(setup: ModelSetup, settle: int):
     """Gaits the grid of start states settles onto (period one or two) at given parameters."""
-    from edubot_opt.orbit.gaits import solve_gait
-    from edubot_opt.orbit.transcription import TranscriptionOptions
-    from edubot_opt.sim.returnmap import ReturnMap
-    from edubot_opt.sim.simulate import SimOptions
-    from edubot_opt.study.diagram import SeedProvider
+    from edubot_opt.study.diagram import settling_provider
 
-    system = setup.system
-    sim = SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0)
     energy_of = next(iter(setup.entry.gaits.values()), None)
 
-    def seeds(params):
-        energy = energy_of.energy_at(params) if energy_of is not None else None
-        rm = ReturnMap(system, params, options=sim)
-        found: list[tuple[int, np.ndarray]] = []
-        for q in _grid(setup, params):
-            it = rm.iterate(q, settle)
-            if len(it) < settle + 1 or not np.all(np.isfinite(it[-1])):
-                continue  # no return: fell, rolled over or came to rest
-            period = next((k for k in (1, 2) if np.max(np.abs(it[-1] - it[-1 - k]))
-                           < SETTLED_TOL), None)
-            if period is None or any(k == period and np.max(np.abs(z - it[-1])) < 1e-3
-                                     for k, z in found):
-                continue
-            found.append((period, it[-1]))
-        out = []
-        for period, q in found:
-            try:
-                if period == 1:
-                    out.append(solve_gait(system, params, q, energy=energy))
-                    continue
-                # over two half-strides without the mirror: the word of two returns
-                plain = ReturnMap(system, params, mirrored=False, options=sim)
-                word = plain.evaluate(q, crossings=2).events
-                out.append(solve_gait(system, params, q, sequence=word, energy=energy,
-                                      transcription=TranscriptionOptions(closing="periodic")))
-            except (ModelError, NoReturnError):
-                continue
-        return out
+    def grid_energy(params):
+        return energy_of.energy_at(params) if energy_of is not None else None
 
-    return SeedProvider(f"settle{settle}", seeds)
+    return settling_provider(setup.system, lambda params: _grid(setup, params), settle,
+                             grid_energy)
 
 
 def add_parser(sub) -> None:

@@ -39,7 +39,7 @@ from enum import Enum
 
 import edubot_opt_problems.edubot as edubot
 import numpy as np
-from edubot_opt_problems.edubot import default_energy, edubot_model, static_equilibrium
+from edubot_opt_problems.edubot import SETTLE_GRID, default_energy, edubot_model, static_equilibrium
 
 from edubot_opt.core.errors import EdubotOptError, ModelError, NoReturnError
 from edubot_opt.model.hybrid import HybridSystem
@@ -820,11 +820,8 @@ def roll_trend(values: Sequence[float], roll: Sequence[float],
 
 
 # ------------------------------------------------------------------ the diagram (k1 -> k2)
-#: EduBot start grid of the settling provider (chart hd, th, thd): both spring assignments'
-#: sides of the roll, as ``edubot-opt diagram`` uses
-DIAGRAM_GRID = {"hd": (-0.59, -0.3), "th": (-0.1, -0.03, 0.03, 0.1), "thd": (-1.0, 0.0, 1.0)}
 #: settled iterates count as a fixed point of P or P^2 when this close (max norm)
-DIAGRAM_SETTLED_TOL = 1e-4
+DIAGRAM_SETTLED_TOL = 1e-4  # as study.diagram.SETTLED_TOL: the same test of settling
 #: returns simulated at k1 = k2 to see what a gait's state settles onto, and the longest
 #: period (in half-strides) looked for
 FATE_RETURNS, FATE_MAX_PERIOD = 120, 8
@@ -836,50 +833,19 @@ def diagram_providers(system: HybridSystem, gaits: Mapping[str, GaitRecord], lo:
 
     The named gaits (``gaits``, solved at ``k1 = lo``) come first so the families
     they start carry the lowest ids; ``settle = 0`` leaves the settling provider out.
-    The settling provider simulates :data:`DIAGRAM_GRID` for ``settle`` returns at
-    each sample value and solves the states that settled onto a period-one or
+    The settling provider simulates ``edubot_opt_problems.edubot.SETTLE_GRID`` for
+    ``settle`` returns at each sample value and solves the states that settled onto a period-one or
     period-two orbit.
     """
-    from edubot_opt.orbit.transcription import TranscriptionOptions
-    from edubot_opt.study.diagram import SeedProvider
+    from edubot_opt.study.diagram import SeedProvider, settling_provider
 
     named = [r.solution for r in gaits.values() if r.found and r.solution is not None]
     providers = [SeedProvider("named", lambda params: list(named), values=(float(lo),))]
     if settle <= 0:
         return providers
-    sim = SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0)
     chart = system.require_section().chart_names
-    grid = [np.array(q) for q in itertools.product(*(DIAGRAM_GRID[c] for c in chart))]
-
-    def seeds(params):
-        rm = ReturnMap(system, params, options=sim)
-        found: list[tuple[int, np.ndarray]] = []
-        for q in grid:
-            it = rm.iterate(q, settle)
-            if len(it) < settle + 1 or not np.all(np.isfinite(it[-1])):
-                continue  # fell, rolled over or came to rest
-            period = next((k for k in (1, 2) if np.max(np.abs(it[-1] - it[-1 - k]))
-                           < DIAGRAM_SETTLED_TOL), None)
-            if period is None or any(k == period and np.max(np.abs(z - it[-1])) < 1e-3
-                                     for k, z in found):
-                continue
-            found.append((period, it[-1]))
-        out = []
-        for period, q in found:
-            try:
-                if period == 1:
-                    out.append(solve_gait(system, params, q))
-                    continue
-                # two half-strides without the mirror: the word of two returns
-                plain = ReturnMap(system, params, mirrored=False, options=sim)
-                word = plain.evaluate(q, crossings=2).events
-                out.append(solve_gait(system, params, q, sequence=word,
-                                      transcription=TranscriptionOptions(closing="periodic")))
-            except (ModelError, NoReturnError):
-                continue
-        return out
-
-    providers.append(SeedProvider(f"settle{settle}", seeds))
+    grid = [np.array(q) for q in itertools.product(*(SETTLE_GRID[c] for c in chart))]
+    providers.append(settling_provider(system, grid, settle))
     return providers
 
 

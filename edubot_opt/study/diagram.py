@@ -49,7 +49,8 @@ from edubot_opt.core.options import check_range
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.solve import GaitSolution
 
-__all__ = ["SeedProvider", "DiagramOptions", "DiagramStatus", "DiagramBranch", "Diagram",
+__all__ = ["SeedProvider", "settling_provider", "SETTLED_TOL", "DiagramOptions",
+           "DiagramStatus", "DiagramBranch", "Diagram",
            "collect_diagram", "orbit_period", "orbit_distance", "touchdowns",
            "stability_segments"]
 
@@ -89,6 +90,79 @@ class SeedProvider:
     name: str
     seeds: Callable[[dict[str, float]], Iterable[GaitSolution]]
     values: tuple[float, ...] | None = None
+
+
+#: settled iterates count as a fixed point of P or P^2 when this close (max norm); the
+#: BVP solve converges onto the orbit from there
+SETTLED_TOL = 1e-4
+
+
+def settling_provider(system: HybridSystem,
+                      grid: Sequence[Sequence[float]] | Callable[[Mapping[str, float]],
+                                                                  Sequence[Sequence[float]]],
+                      settle: int,
+                      energy_of: Callable[[Mapping[str, float]], float | None] | None = None,
+                      tol: float = SETTLED_TOL) -> SeedProvider:
+    """Seeds of the orbits that a grid of section states settles onto (period one or two).
+
+    At each parameter value every state of ``grid`` is iterated ``settle`` times by
+    the (mirrored) return map; states that settled onto a fixed point of ``P`` or
+    ``P^2`` (to ``tol``) are solved as a period-one gait, or as a two-half-stride
+    orbit without the mirror over the word of its two returns.
+
+    Parameters
+    ----------
+    system
+        A model with a section.
+    grid
+        Section chart states to start from, or ``grid(params)`` giving them.
+    settle
+        Returns simulated before the test.
+    energy_of
+        ``energy_of(params)``: the energy of a gait posed at fixed energy (conservative
+        models), else ``None``.
+    tol
+        Max-norm distance of settled iterates.
+    """
+    from edubot_opt.core.errors import NoReturnError
+    from edubot_opt.orbit.gaits import solve_gait
+    from edubot_opt.orbit.transcription import TranscriptionOptions
+    from edubot_opt.sim.returnmap import ReturnMap
+    from edubot_opt.sim.simulate import SimOptions
+
+    sim = SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0)
+
+    def seeds(params):
+        energy = energy_of(params) if energy_of is not None else None
+        starts = grid(params) if callable(grid) else grid
+        rm = ReturnMap(system, params, options=sim)
+        found: list[tuple[int, np.ndarray]] = []
+        for q in (np.asarray(s, float) for s in starts):
+            it = rm.iterate(q, settle)
+            if len(it) < settle + 1 or not np.all(np.isfinite(it[-1])):
+                continue  # no return: fell, rolled over or came to rest
+            period = next((k for k in (1, 2) if np.max(np.abs(it[-1] - it[-1 - k])) < tol),
+                          None)
+            if period is None or any(k == period and np.max(np.abs(z - it[-1])) < 1e-3
+                                     for k, z in found):
+                continue
+            found.append((period, it[-1]))
+        out = []
+        for period, q in found:
+            try:
+                if period == 1:
+                    out.append(solve_gait(system, params, q, energy=energy))
+                    continue
+                # over two half-strides without the mirror: the word of two returns
+                plain = ReturnMap(system, params, mirrored=False, options=sim)
+                word = plain.evaluate(q, crossings=2).events
+                out.append(solve_gait(system, params, q, sequence=word, energy=energy,
+                                      transcription=TranscriptionOptions(closing="periodic")))
+            except (ModelError, NoReturnError):
+                continue
+        return out
+
+    return SeedProvider(f"settle{settle}", seeds)
 
 
 @dataclass(frozen=True)
