@@ -298,3 +298,21 @@ def test_a_jump_across_a_sequence_change_is_flagged(ball):
         assert j["distance"] == pytest.approx(0.1) and j["param"] == a.param
     finally:
         up.special_points.pop()
+
+
+@pytest.mark.parametrize(
+    ("doc", "needle"),
+    [
+        ({"schema": "edubot_opt.branch", "schema_version": 1}, "not an edubot_opt diagram file"),
+        ({"schema": "edubot_opt.diagram", "schema_version": 99}, "newer edubot_opt"),
+        ({"schema": "edubot_opt.diagram", "schema_version": 1}, "missing key 'sha256'"),
+        ([1, 2], "not an object"),
+    ],
+    ids=["branch-file", "newer-version", "no-checksum", "not-an-object"],
+)
+def test_a_file_that_is_no_diagram_is_refused_by_name(tmp_path, doc, needle):
+    path = tmp_path / "x.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(PersistenceError, match=needle) as info:
+        load_diagram(path)
+    assert str(path) in str(info.value)

@@ -46,6 +46,7 @@ from edubot_opt.core.jsonio import multipliers_json
 from edubot_opt.io.persistence import (
     branch_document,
     branch_from_document,
+    check_document,
     decode_value,
     encode_value,
     payload_digest,
@@ -180,28 +181,6 @@ def diagram_document(diagram: Diagram, system: HybridSystem | None = None) -> di
             "sha256": payload_digest(payload), "payload": payload}
 
 
-def _check(doc, source: str) -> dict:
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        got = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
-        raise PersistenceError(f"{source}: not an edubot_opt diagram file (schema {got!r}, "
-                               f"expected {SCHEMA!r})")
-    version = doc.get("schema_version")
-    if version != SCHEMA_VERSION:
-        raise PersistenceError(f"{source}: schema_version {version!r} is not supported; this "
-                               f"edubot_opt reads schema_version {SCHEMA_VERSION}")
-    payload = doc.get("payload")
-    if not isinstance(payload, dict) or "sha256" not in doc:
-        raise PersistenceError(f"{source}: missing payload or sha256")
-    try:
-        digest = payload_digest(payload)
-    except ValueError as exc:
-        raise PersistenceError(f"{source}: payload is not strict JSON: {exc}") from exc
-    if doc["sha256"] != digest:
-        raise PersistenceError(f"{source}: checksum mismatch: the payload was modified or "
-                               f"damaged (stored sha256 {doc['sha256']!r}, computed {digest!r})")
-    return payload
-
-
 def _options(raw: dict, source: str) -> DiagramOptions:
     try:
         cont = dict(raw["continuation"])
@@ -225,7 +204,7 @@ def diagram_from_document(doc, source: str = "<document>") -> Diagram:
     PersistenceError
         Wrong schema or version, checksum mismatch, missing or malformed keys.
     """
-    raw = _check(doc, source)
+    raw = check_document(doc, source, SCHEMA, SCHEMA_VERSION, "diagram")
     p = decode_value(raw)
     try:
         lo, hi = (float(v) for v in p["range"])

@@ -76,6 +76,7 @@ __all__ = [
     "SCHEMA", "SCHEMA_VERSION", "register_model_factory", "model_from_info", "branch_document",
     "branch_from_document", "save_branch", "load_branch", "resume_branch", "encode_value",
     "decode_value", "payload_digest", "reject_constant", "read_document",
+    "check_document",
 ]
 
 SCHEMA = "edubot_opt.branch"
@@ -389,22 +390,29 @@ class _Reader:
         )
 
 
-def _check_document(doc, source: str) -> dict:
-    """Schema, version and checksum of a parsed document; returns the raw payload."""
+def check_document(doc, source: str, schema: str = SCHEMA, version: int = SCHEMA_VERSION,
+                   what: str = "branch") -> dict:
+    """Schema, version and checksum of a parsed ``what`` document; returns the raw payload.
+
+    Raises
+    ------
+    PersistenceError
+        Another schema or version, a missing key, or a payload that fails its checksum.
+    """
     if not isinstance(doc, dict):
-        raise PersistenceError(f"{source}: not an edubot_opt branch file (the JSON top level is "
+        raise PersistenceError(f"{source}: not an edubot_opt {what} file (the JSON top level is "
                                f"a {type(doc).__name__}, not an object)")
-    schema = doc.get("schema")
-    if schema != SCHEMA:
-        raise PersistenceError(f"{source}: not an edubot_opt branch file (schema {schema!r}, "
-                               f"expected {SCHEMA!r})")
-    version = doc.get("schema_version")
-    if isinstance(version, bool) or not isinstance(version, int):
-        raise PersistenceError(f"{source}: schema_version {version!r} is not an integer")
-    if version != SCHEMA_VERSION:
-        newer = " (written by a newer edubot_opt?)" if version > SCHEMA_VERSION else ""
-        raise PersistenceError(f"{source}: schema_version {version} is not supported{newer}; "
-                               f"this edubot_opt reads schema_version {SCHEMA_VERSION}")
+    got = doc.get("schema")
+    if got != schema:
+        raise PersistenceError(f"{source}: not an edubot_opt {what} file (schema {got!r}, "
+                               f"expected {schema!r})")
+    stored = doc.get("schema_version")
+    if isinstance(stored, bool) or not isinstance(stored, int):
+        raise PersistenceError(f"{source}: schema_version {stored!r} is not an integer")
+    if stored != version:
+        newer = " (written by a newer edubot_opt?)" if stored > version else ""
+        raise PersistenceError(f"{source}: schema_version {stored} is not supported{newer}; "
+                               f"this edubot_opt reads schema_version {version}")
     for key in ("sha256", "payload"):
         if key not in doc:
             raise PersistenceError(f"{source}: missing key {key!r}")
@@ -507,7 +515,7 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
     PersistenceError
         Wrong schema or version, checksum mismatch, missing or malformed keys.
     """
-    return _branch_from_payload(_check_document(doc, source), source, "payload")
+    return _branch_from_payload(check_document(doc, source), source, "payload")
 
 
 # ------------------------------------------------------------- save / load
