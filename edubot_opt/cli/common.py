@@ -29,7 +29,7 @@ from edubot_opt.model.registry import ModelEntry, get_model, model_names
 
 __all__ = [
     "PROG", "EXIT_OK", "EXIT_USAGE", "EXIT_STOPPED", "EXIT_FAILED", "EXIT_INCOMPLETE",
-    "EXIT_INTERRUPTED", "COMMON_EXIT_CODES_TEXT", "Parser", "add_common_options",
+    "EXIT_INTERRUPTED", "EXIT_TERMINATED", "COMMON_EXIT_CODES_TEXT", "Parser", "add_common_options",
     "model_from_args", "ModelSetup", "load_models", "print_json", "units_json", "model_json",
     "positive_int", "positive_float", "finite_float", "set_item", "check_writable",
     "check_report_path", "require_edubot",
@@ -41,13 +41,16 @@ EXIT_OK, EXIT_USAGE, EXIT_STOPPED, EXIT_FAILED = 0, 2, 3, 4
 EXIT_INCOMPLETE = 4
 #: Ctrl-C (128 + SIGINT)
 EXIT_INTERRUPTED = 130
+#: SIGTERM (128 + 15)
+EXIT_TERMINATED = 143
 
 #: exit codes every command shares (each command's --help adds its own)
 COMMON_EXIT_CODES_TEXT = """\
 exit codes (every command; see 'edubot-opt COMMAND --help' for the others):
   0    success
   2    usage error: bad option, parameter value, model or start state (one line on stderr)
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C, SIGINT); what was computed is saved where the command saves
+  143  terminated (SIGTERM); as for 130"""
 
 #: version of the ``--json`` objects (``"schema": "edubot_opt.<command>"``)
 SCHEMA_VERSION = 1

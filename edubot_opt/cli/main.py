@@ -36,6 +36,7 @@ from edubot_opt.cli.common import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_STOPPED,
+    EXIT_TERMINATED,
     EXIT_USAGE,
     PROG,
     ModelSetup,
@@ -46,6 +47,7 @@ from edubot_opt.cli.common import (
     load_models,
     model_from_args,
 )
+from edubot_opt.core import signals
 from edubot_opt.core.errors import EdubotOptError
 
 #: exit code when stdout is closed by its reader (128 + SIGPIPE, as the shell reports it)
@@ -95,19 +97,24 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``edubot-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    signals.clear()
+    signals.install()
     try:
         parser = build_parser()
         args = parser.parse_args(glue_negative_values(argv))
-        return int(args.handler(args))
+        with signals.converting():
+            return int(args.handler(args))
     except SystemExit as exc:  # argparse: --help, --version (0) or a usage error (2, printed)
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else EXIT_USAGE)
     except EdubotOptError as exc:
         error_line(exc)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        code = exc.exit_code if isinstance(exc, signals.Interrupted) else EXIT_INTERRUPTED
+        name = "terminated" if code == EXIT_TERMINATED else "interrupted"
+        print(f"{PROG}: {name}", file=sys.stderr)
+        return code
     except BrokenPipeError:
         # the reader of stdout went away (``edubot-opt ... | head``): no traceback, and
         # point stdout at devnull so the interpreter's final flush cannot fail again

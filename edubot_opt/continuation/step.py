@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from edubot_opt.continuation.branch import BranchPoint, ContinuationOptions
+from edubot_opt.core import signals
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver
 from edubot_opt.orbit.transcription import guess_from_simulation
 
@@ -144,6 +145,7 @@ def natural(st: State, w_pred, mu_s):
     """Plain BVP solve at the scaled parameter ``mu_s`` (natural-parameter step)."""
     P = st.corr.P(st.base_P, mu_s)
     s = st.solver.solver(x0=w_pred, p=P, lbx=st.solver.lbx, ubx=st.solver.ubx, lbg=0, ubg=0)
+    signals.check()  # IPOPT may have swallowed a Ctrl-C
     return (np.asarray(s["x"]).ravel(), mu_s, np.asarray(s["g"]).ravel(),
             st.solver.solver.stats())
 

@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from edubot_opt.core import signals
 from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError
 from edubot_opt.core.jsonio import to_jsonable
@@ -459,6 +460,7 @@ class GaitSolver:
             raise ModelError(f"guess must have {self.bvp.layout.size} entries, got {guess.shape}")
         t0 = time.perf_counter()
         sol = self.solver(x0=guess, p=P, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
+        signals.check()  # IPOPT may have swallowed a Ctrl-C
         elapsed = time.perf_counter() - t0
         stats = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
