@@ -124,7 +124,7 @@ def test_rimless_wheel_sweep_is_the_closed_form_at_every_point(rw_full):
     seeds = ds.seed_from.values[ds.status.values == Status.CONVERGED]
     assert np.sum(seeds >= 0) >= 16
     assert res.counts() == {"pending": 0, "converged": 21, "inadmissible": 0, "no_gait": 4,
-                            "failed": 0}
+                            "failed": 0, "not_reached": 0}
 
 
 def test_file_is_netcdf3_and_loads_back(rw_full):

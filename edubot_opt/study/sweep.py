@@ -72,6 +72,7 @@ from pathlib import Path
 
 import numpy as np
 
+from edubot_opt.core import signals
 from edubot_opt.core.errors import (
     GaitNotFoundError,
     ModelError,
@@ -91,11 +92,11 @@ from edubot_opt.orbit.transcription import TranscriptionOptions
 __all__ = [
     "Status", "SweepStatus", "GridAxis", "Tie", "GaitSpec", "SweepProblem", "SweepOptions",
     "SweepProgress", "PointOutcome", "SweepResult", "SweepMismatchError", "run_sweep", "load_sweep",
-    "save_sweep", "parse_grid", "parse_tie", "SCHEMA", "SCHEMA_VERSION",
+    "save_sweep", "parse_grid", "parse_tie", "SweepLockedError", "SCHEMA", "SCHEMA_VERSION",
 ]
 
 SCHEMA = "edubot_opt.study.sweep"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 #: longest reason stored per point (netCDF3 stores strings as fixed-width characters)
 MESSAGE_CHARS = 600
 #: ``seed_from`` of points solved from scratch / never seeded
@@ -113,19 +114,31 @@ class Status(IntEnum):
     INADMISSIBLE = 2
     #: no attempt converged, or no converged region reaches the point
     NO_GAIT = 3
-    #: the solver raised an error (numerical; the reason names it)
+    #: the solver raised an error or the worker solving the point was lost (the reason
+    #: names it); not a finding: a later run with the same file tries the point again
     FAILED = 4
+    #: never attempted: no converged neighbour reaches the point and no restart was tried
+    #: there (the found regions do not extend here); reconsidered by a later run
+    NOT_REACHED = 5
 
     @property
     def label(self) -> str:
         return self.name.lower()
 
+    @property
+    def definitive(self) -> bool:
+        """Whether the point has its final result (``pending`` and ``failed`` have not)."""
+        return self not in (Status.PENDING, Status.FAILED)
+
 
 class SweepStatus(str, Enum):
     """How a :func:`run_sweep` call ended."""
 
-    COMPLETE = "complete"  #: every grid point has a result
+    COMPLETE = "complete"  #: every grid point has a definitive result
     PARTIAL = "partial"  #: stopped at ``max_points`` (run again with the same file to go on)
+    #: every point was tried but some failed (solver errors, lost workers): run again with
+    #: the same file to re-attempt them
+    FAILED = "failed"
 
 
 class SweepMismatchError(PersistenceError):
@@ -647,6 +660,7 @@ class _Attempts:
             # never fires) is an ordinary failure of that attempt
             self.notes.append(f"{what}: {' '.join(str(exc).split())}")
         except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+            signals.check()  # a Ctrl-C CasADi turned into an error is an interrupt
             text = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
             self.notes.append(f"{what}: {text}")
             self.errors.append(text)
@@ -893,6 +907,7 @@ def solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
         try:
             out.append(worker.solve(task))
         except Exception as exc:  # noqa: BLE001 - a broken point must not stop the sweep
+            signals.check()
             out.append(PointOutcome(task.index, Status.FAILED,
                                     f"{type(exc).__name__}: {' '.join(str(exc).split())} "
                                     f"({traceback.format_exc(limit=-1).splitlines()[-2].strip()})"))
@@ -908,17 +923,60 @@ class _SerialBackend:
         for chunk in chunks:
             yield chunk, solve_chunk(doc, chunk)
 
-    def close(self) -> None:
+    def close(self, abandon: bool = False) -> None:
         pass
 
 
+def _die_with_parent() -> None:
+    """Pool initializer: end this worker when the sweep's process ends, ignore Ctrl-C.
+
+    Ctrl-C reaches the whole process group; the parent handles it (it saves and
+    ends the pool), so a worker must not die of it half-way through a point. The
+    worker gets SIGKILL when its parent dies (Linux ``PR_SET_PDEATHSIG``; elsewhere
+    a thread watching the parent's PID), so no worker outlives a killed sweep.
+    """
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+            if os.getppid() != parent:  # the parent died before the call
+                os._exit(1)
+            return
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+    def watch() -> None:  # pragma: no cover - not Linux
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="edubot-sweep-parent-watch").start()
+
+
 class _PoolBackend:
+    """A local process pool; a pool broken by a lost worker is replaced and its tasks retried.
+
+    A task lost with a worker (killed, out of memory, a crash in native code) is
+    resubmitted to a fresh pool on its own, up to ``retries`` times; only then
+    are its points recorded as ``failed`` with the reason (and tried again by a
+    later run with the same file). Results never depend on which worker ran a task.
+    """
+
     name = "processes"
 
-    def __init__(self, workers: int, executor=None) -> None:
+    def __init__(self, workers: int, executor=None, retries: int = 2) -> None:
         self.workers = workers
+        self.retries = retries
         self._own = executor is None
         self.executor = executor or self._new()
+        self.replaced = 0  #: pools replaced after a lost worker
 
     def _new(self):
         import concurrent.futures as cf
@@ -926,38 +984,89 @@ class _PoolBackend:
 
         # spawn: no fork of a process holding solver threads, tqdm's monitor or a Dask loop
         return cf.ProcessPoolExecutor(max_workers=self.workers,
-                                      mp_context=multiprocessing.get_context("spawn"))
+                                      mp_context=multiprocessing.get_context("spawn"),
+                                      initializer=_die_with_parent)
 
     def warm(self, doc) -> None:
         """Start the worker processes now (they import while this process works)."""
+        self._doc = doc
         self._warming = [self.executor.submit(warm_up, doc) for _ in range(self.workers)]
+
+    def _renew(self, doc) -> None:
+        if not self._own:
+            return
+        self._kill()
+        self.executor = self._new()
+        self.replaced += 1
+        self.warm(doc)
 
     def run(self, doc, chunks):
         import concurrent.futures as cf
         from concurrent.futures.process import BrokenProcessPool
 
-        futs = {self.executor.submit(solve_chunk, doc, c): c for c in chunks}
-        broken = False
-        try:
-            for f in cf.as_completed(futs):
-                try:
-                    yield futs[f], f.result()
-                except BrokenProcessPool as exc:
-                    broken = True
-                    yield futs[f], exc
-                except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
-                    yield futs[f], exc
-        finally:
-            for f in futs:
-                f.cancel()
-            if broken and self._own:
-                # a worker died (e.g. a crash in native code): the next front gets a new pool
-                self.executor.shutdown(wait=False, cancel_futures=True)
-                self.executor = self._new()
+        todo = [list(c) for c in chunks]
+        losses: dict[int, int] = {}  # task index -> times lost with a worker
+        while todo:
+            lost: list = []
+            futs: dict = {}
+            try:
+                for c in todo:
+                    try:
+                        futs[self.executor.submit(solve_chunk, doc, c)] = c
+                    except BrokenProcessPool:  # a worker died between two fronts
+                        lost.append(c)
+                for f in cf.as_completed(futs):
+                    try:
+                        yield futs[f], f.result()
+                    except BrokenProcessPool:
+                        lost.append(futs[f])
+                    except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
+                        yield futs[f], exc
+            finally:
+                for f in futs:
+                    f.cancel()
+            todo = []
+            if not lost:
+                break
+            if not self._own:
+                for c in lost:
+                    yield c, BrokenProcessPool("a worker process of the given executor died")
+                break
+            self._renew(doc)
+            for c in lost:
+                for t in c:
+                    losses[t.index] = losses.get(t.index, 0) + 1
+                    if losses[t.index] > self.retries:
+                        yield [t], _LostWorker(
+                            f"the worker process solving this point died {losses[t.index]} "
+                            "times (killed, out of memory or a crash in native code); the "
+                            "point is tried again when the sweep is run again")
+                    else:
+                        # alone, so a point that kills its worker takes no other with it
+                        todo.append([t])
 
-    def close(self) -> None:
-        if self._own:
+    def _kill(self) -> None:
+        """End the pool now: running tasks are abandoned (an interrupt, a broken pool)."""
+        procs = list((getattr(self.executor, "_processes", None) or {}).values())
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for pr in procs:
+            with contextlib.suppress(Exception):
+                pr.kill()
+        for pr in procs:
+            with contextlib.suppress(Exception):
+                pr.join(5.0)
+
+    def close(self, abandon: bool = False) -> None:
+        if not self._own:
+            return
+        if abandon:
+            self._kill()
+        else:
             self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+class _LostWorker(RuntimeError):
+    """A task whose worker process died every time it was tried."""
 
 
 class _DaskBackend:
@@ -1002,9 +1111,10 @@ class _DaskBackend:
             for f, _ in futs.values():
                 f.cancel()
 
-    def close(self) -> None:
+    def close(self, abandon: bool = False) -> None:
         if self._own:
-            self.client.close()
+            with contextlib.suppress(Exception):
+                self.client.close(timeout=5 if abandon else None)
 
 
 # ==================================================================== store
@@ -1118,8 +1228,14 @@ class _Store:
                                "long_name": f"{t.name} = {t.factor:g} * {t.source} (tied)"})
         coords["state"] = ("state", np.array(sys.state_names, dtype=object))
         coords["chart"] = ("chart", np.array(sys.require_section().chart_names, dtype=object))
-        nw = max([len(w) for w in self.w if w is not None], default=0)
-        ns = max([len(s) for s in self.nodes], default=0)
+        # at least one entry per dimension: netCDF3 takes a zero-length dimension for the
+        # record (unlimited) dimension and cannot read it back (a sweep with no converged
+        # point, or saved before the first one); w_size and nodes > 0 say what is real
+        nw = max([len(w) for w in self.w if w is not None] + [1])
+        ns = max([len(s) for s in self.nodes] + [1])
+        nm = max(self.nmult, 1)
+        M = np.full((self.n, nm), np.nan + 0j)
+        M[:, : self.nmult] = self.mult
         W = np.full((self.n, nw), np.nan)
         w_size = np.zeros(self.n, np.int32)
         N = np.zeros((self.n, ns), np.int16)
@@ -1143,8 +1259,8 @@ class _Store:
                    {"long_name": "section state (pre-event) of the orbit"}),
             "q0": (dims + ("chart",), grid(self.q0, (self.q0.shape[1],)),
                    {"long_name": "chart coordinates of the section state"}),
-            "multiplier_re": (dims + ("multiplier",), grid(self.mult.real, (self.nmult,))),
-            "multiplier_im": (dims + ("multiplier",), grid(self.mult.imag, (self.nmult,))),
+            "multiplier_re": (dims + ("multiplier",), grid(M.real, (nm,))),
+            "multiplier_im": (dims + ("multiplier",), grid(M.imag, (nm,))),
             "stable": (dims, grid(self.stable), {"long_name": "spectral radius < 1"}),
             "admissible": (dims, grid(self.admissible)),
             "iterations": (dims, grid(self.iterations)),
@@ -1184,6 +1300,9 @@ class _Store:
                 for k in ds.data_vars if ds[k].dims[: len(self.shape)] == tuple(
                     a.name for a in self.axes)}
         self.status[:] = flat["status"]
+        # a failed point (a solver error, a lost worker) and one nothing reached are not
+        # findings: this run tries them again (a point a region now reaches is solved)
+        self.status[np.isin(self.status, (Status.FAILED, Status.NOT_REACHED))] = Status.PENDING
         self.message[:] = [str(m) for m in flat["message"]]
         self.wave[:] = flat["wave"]
         self.seed_from[:] = flat["seed_from"]
@@ -1196,7 +1315,8 @@ class _Store:
             self.nodes[i] = tuple(int(x) for x in flat["nodes"][i] if x > 0)
         self.z0[:] = flat["z0"]
         self.q0[:] = flat["q0"]
-        self.mult[:] = flat["multiplier_re"] + 1j * flat["multiplier_im"]
+        m = self.nmult
+        self.mult[:] = flat["multiplier_re"][:, :m] + 1j * flat["multiplier_im"][:, :m]
         self.stable[:] = flat["stable"].astype(bool)
         self.admissible[:] = flat["admissible"].astype(bool)
         self.iterations[:] = flat["iterations"]
@@ -1224,8 +1344,64 @@ def _version() -> str:
 
 
 # =================================================================== files
+#: per-point variables every sweep file holds (leading dimensions: the grid's)
+_POINT_VARS = ("status", "message", "sequence_id", "z0", "q0", "multiplier_re",
+               "multiplier_im", "stable", "admissible", "iterations", "attempts", "wave",
+               "seed_from", "w", "w_size", "nodes", *_FLOAT_VARS)
+#: attributes not covered by the checksum (they hold it)
+_CHECKSUM_ATTRS = ("sha256", "checksums")
+
+
+def _plain(value):
+    """An attribute value as plain JSON data (netCDF returns NumPy scalars and arrays)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _variable_digest(name: str, var) -> str:
+    """SHA-256 of a variable's name, dimensions, values and attributes.
+
+    The values are hashed in a canonical form (integers and flags as int64,
+    floats as float64 with one NaN, strings as UTF-8), so the digest of a dataset
+    and of its netCDF3 round trip are the same.
+    """
+    a = np.asarray(var.values)
+    if a.dtype.kind in "OUS":
+        data = "\x1f".join(v.decode() if isinstance(v, bytes) else str(v)
+                            for v in a.ravel()).encode("utf-8")
+    elif a.dtype.kind in "biu":
+        data = np.ascontiguousarray(a, dtype="<i8").tobytes()
+    else:
+        f = np.ascontiguousarray(a, dtype="<f8")
+        data = np.where(np.isnan(f), np.nan, f).tobytes()
+    head = json.dumps([name, list(var.dims), list(a.shape), a.dtype.kind in "OUS",
+                       {k: _plain(v) for k, v in var.attrs.items()}],
+                      sort_keys=True, default=str)
+    return hashlib.sha256(head.encode("utf-8") + b"\0" + data).hexdigest()
+
+
+def _dataset_digests(ds) -> tuple[dict[str, str], str]:
+    """Per-variable digests and the digest of the whole (attributes and variable digests)."""
+    per = {str(k): _variable_digest(str(k), ds[k]) for k in sorted(ds.variables, key=str)}
+    attrs = {k: _plain(v) for k, v in ds.attrs.items() if k not in _CHECKSUM_ATTRS}
+    whole = json.dumps({"attrs": attrs, "variables": per}, sort_keys=True, default=str)
+    return per, hashlib.sha256(whole.encode("utf-8")).hexdigest()
+
+
 def save_sweep(ds, path: str | os.PathLike) -> Path:
-    """Write a sweep dataset to ``path`` as netCDF3, atomically (temporary file, rename)."""
+    """Write a sweep dataset to ``path`` as netCDF3, atomically (temporary file, rename).
+
+    The file carries the SHA-256 of its content (attributes ``sha256`` and, per
+    variable, ``checksums``), verified by :func:`load_sweep`.
+    """
+    ds = ds.copy()
+    ds.attrs = {k: v for k, v in ds.attrs.items() if k not in _CHECKSUM_ATTRS}
+    per, whole = _dataset_digests(ds)
+    ds.attrs["checksums"] = json.dumps(per, sort_keys=True)
+    ds.attrs["sha256"] = whole
     data = ds.to_netcdf(None, engine="scipy")
     data = bytes(data) if not isinstance(data, bytes) else data
     path = Path(path)
@@ -1236,34 +1412,178 @@ def save_sweep(ds, path: str | os.PathLike) -> Path:
 
 
 def load_sweep(path: str | os.PathLike):
-    """Load a sweep file written by :func:`run_sweep` (fully into memory).
+    """Load a sweep file written by :func:`run_sweep` (fully into memory), verified.
 
     Raises
     ------
     PersistenceError
-        When the file is missing, unreadable or not a sweep of this schema version.
+        When the file is missing, unreadable or not a sweep of this schema
+        version, lacks a variable, holds an unknown status code or a non-finite
+        value where a converged point needs a number, or fails its checksum
+        (edited or damaged); the message names the variable.
     """
     import xarray as xr
 
     path = Path(path)
+    src = repr(str(path))
     if not path.is_file():
-        raise PersistenceError(f"sweep file {str(path)!r} does not exist")
+        raise PersistenceError(f"sweep file {src} does not exist")
     try:
         with open(path, "rb") as fh:
             raw = fh.read()
         with xr.open_dataset(io.BytesIO(raw), engine="scipy", decode_times=False) as ds:
             ds = ds.load()
-    except (OSError, ValueError, TypeError) as exc:
-        raise PersistenceError(f"{str(path)!r} is not a readable netCDF sweep file: "
+    except (OSError, ValueError, TypeError, KeyError, IndexError, MemoryError) as exc:
+        raise PersistenceError(f"{src} is not a readable netCDF sweep file: "
                                f"{' '.join(str(exc).split())}") from None
     if ds.attrs.get("schema") != SCHEMA:
-        raise PersistenceError(f"{str(path)!r} is not an edubot_opt sweep (schema "
+        raise PersistenceError(f"{src} is not an edubot_opt sweep (schema "
                                f"{ds.attrs.get('schema')!r}, expected {SCHEMA!r})")
-    if int(ds.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
-        raise PersistenceError(f"{str(path)!r} has sweep schema version "
-                               f"{ds.attrs.get('schema_version')}; this version reads "
-                               f"{SCHEMA_VERSION}")
+    version = _plain(ds.attrs.get("schema_version"))
+    if version != SCHEMA_VERSION:
+        newer = (" (written by a newer edubot_opt?)" if isinstance(version, int)
+                 and version > SCHEMA_VERSION else
+                 " (written before sweep files carried a checksum: run the sweep again)")
+        raise PersistenceError(f"{src} has sweep schema version {version}; this version "
+                               f"reads {SCHEMA_VERSION}{newer}")
+    _check_content(ds, src)
     return ds
+
+
+def _check_content(ds, src: str) -> None:
+    """Structure, values and checksum of a loaded sweep (``PersistenceError`` naming what)."""
+    try:
+        grid = json.loads(ds.attrs["grid"])
+        dims = tuple(str(a["name"]) for a in grid)
+        stored = json.loads(ds.attrs["checksums"])
+        digest = ds.attrs["sha256"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PersistenceError(f"{src}: attribute {exc} is missing or malformed (not a "
+                               "complete sweep file)") from None
+    for k in (*_POINT_VARS, "sequence_words", *stored):
+        if k not in ds.variables:
+            raise PersistenceError(f"{src}: variable {k!r} is missing")
+    for k in _POINT_VARS:
+        if tuple(ds[k].dims[: len(dims)]) != dims:
+            raise PersistenceError(f"{src}: variable {k!r} has dimensions {ds[k].dims}, "
+                                   f"expected the grid's {dims} first")
+    st = np.asarray(ds["status"].values)
+    codes = [int(c) for c in Status]
+    bad = ~np.isin(st, codes)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad.ravel())[0])
+        raise PersistenceError(f"{src}: variable 'status' holds {st.ravel()[i]!r} at "
+                               f"{_where(ds, dims, i)}, not a status code "
+                               f"({', '.join(f'{int(c)} {c.label}' for c in Status)})")
+    conv = (st == int(Status.CONVERGED)).ravel()
+    for k in ("z0", "q0", "spectral_radius", "period"):
+        try:
+            a = np.asarray(ds[k].values, float).reshape(conv.size, -1)
+        except (TypeError, ValueError):
+            raise PersistenceError(f"{src}: variable {k!r} does not hold numbers") from None
+        bad = conv & ~np.all(np.isfinite(a), axis=1)
+        if np.any(bad):
+            raise PersistenceError(f"{src}: variable {k!r} is not finite at the converged "
+                                   f"point {_where(ds, dims, int(np.flatnonzero(bad)[0]))}")
+    for k, d in stored.items():
+        if _variable_digest(k, ds[k]) != d:
+            raise PersistenceError(f"{src}: variable {k!r} does not match its checksum (the "
+                                   "file was edited or damaged)")
+    if _dataset_digests(ds)[1] != digest:
+        extra = sorted(set(map(str, ds.variables)) - set(stored))
+        what = (f"variable {extra[0]!r} was added" if extra else
+                "its attributes were edited or damaged")
+        raise PersistenceError(f"{src}: checksum mismatch: {what}")
+
+
+def _where(ds, dims, i: int) -> str:
+    idx = np.unravel_index(i, tuple(ds.sizes[d] for d in dims))
+    return ", ".join(f"{d} = {float(ds[d].values[k]):g}" for d, k in zip(dims, idx, strict=True))
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """SIGINT/SIGTERM during the block take effect after it (a save is never cut short)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.getsignal(s) for s in sigs}
+    for s in sigs:
+        signal.signal(s, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if got:
+            signal.raise_signal(got[0])
+
+
+class SweepLockedError(PersistenceError):
+    """Another process is writing the same sweep file."""
+
+
+class _OutputLock:
+    """An exclusive lock on ``OUT.lock`` while a sweep writes ``OUT``.
+
+    ``flock`` is released by the kernel when its holder dies, however it dies, so
+    a lock left by a killed sweep is never stale; the file names the holder
+    (PID, host, start time) for the message of a second writer.
+    """
+
+    def __init__(self, out) -> None:
+        self.path = None if out is None else Path(str(out) + ".lock")
+        self.fd: int | None = None
+
+    def __enter__(self) -> _OutputLock:
+        if self.path is None or not self.path.parent.is_dir():
+            return self  # no output, or _open_output names the missing directory
+        import fcntl
+        import socket
+
+        out = str(self.path)[: -len(".lock")]
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise PersistenceError(f"cannot write {out!r}: cannot create its lock file "
+                                       f"{str(self.path)!r}: {exc.strerror}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = ""
+                with contextlib.suppress(OSError):
+                    holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip()
+                os.close(fd)
+                raise SweepLockedError(
+                    f"{out!r} is being written by another sweep ({holder or 'unknown process'}"
+                    f"; lock {str(self.path)!r}); wait for it to finish or give another "
+                    "output file") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # its last holder removed it in between: lock the new one
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {stamp}\n".encode(),
+                  0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+            os.close(self.fd)
+            self.fd = None
 
 
 def _check_same(ds, store: _Store, path) -> None:
@@ -1293,6 +1613,9 @@ class SweepProgress:
     new: int  #: points computed in this call
     counts: Mapping[str, int]
     wave: int
+    #: points without a result yet: at most this many more are solved by this call (those
+    #: no region reaches are recorded as ``not_reached`` at the end, unsolved)
+    pending: int = 0
 
 
 @dataclass
@@ -1306,7 +1629,9 @@ class SweepResult:
     path
         Where it was saved (``None`` without ``out``).
     complete
-        Every point has a result (``False`` after ``max_points``).
+        Every point has a definitive result: none pending (``max_points``, an
+        interrupt) and none ``failed`` (a solver error or a lost worker, tried
+        again by the next run with the same file).
     computed, skipped
         Points solved by this call; points that had a result in the existing file.
     solves
@@ -1328,14 +1653,18 @@ class SweepResult:
     elapsed: float
     backend: str
     workers: int
+    #: points left ``failed`` although every front was run (0 after ``max_points``)
+    failed: int = 0
 
     @property
     def status(self) -> SweepStatus:
-        return SweepStatus.COMPLETE if self.complete else SweepStatus.PARTIAL
+        if self.complete:
+            return SweepStatus.COMPLETE
+        return SweepStatus.FAILED if self.failed else SweepStatus.PARTIAL
 
     @property
     def success(self) -> bool:
-        """Every grid point has a result (whatever it is: see :meth:`counts`)."""
+        """Every grid point has a definitive result (whatever it is: see :meth:`counts`)."""
         return self.complete
 
     @property
@@ -1368,7 +1697,8 @@ class SweepResult:
             "path": None if self.path is None else str(self.path),
             "complete": self.complete, "computed": self.computed, "skipped": self.skipped,
             "solves": self.solves, "elapsed": self.elapsed, "backend": self.backend,
-            "workers": self.workers, "counts": self.counts(), "sequences": self.sequences(),
+            "workers": self.workers, "status": self.status.value, "counts": self.counts(),
+            "sequences": self.sequences(),
             "stable": int(np.sum(np.asarray(ds["stable"].values)
                                  & (st == int(Status.CONVERGED)))),
         }
@@ -1519,15 +1849,25 @@ class _Sweep:
         self.nbrs = _neighbour_table(store.shape)
         self.dispatched = self.solves = 0
         self.touched: set[int] = set()
-        self.complete = False
+        self.exhausted = False  #: no front is left: every point was tried or is unreachable
         self.last_save = time.monotonic()
+
+    @property
+    def complete(self) -> bool:
+        """Every point has a definitive status (none pending, none failed)."""
+        return self.exhausted and not np.any(
+            np.isin(self.store.status, (Status.PENDING, Status.FAILED)))
 
     def counts(self) -> dict[str, int]:
         return {s.label: int(np.sum(self.store.status == int(s))) for s in Status}
 
-    def save(self, complete: bool) -> None:
+    def save(self) -> None:
         if self.path is not None:
-            save_sweep(self.store.to_dataset(complete), self.path)
+            ds = self.store.to_dataset(self.complete)
+            with _signals_deferred():
+                # a second Ctrl-C during the write waits for it: the file is whole
+                save_sweep(ds, self.path)
+            self.last_save = time.monotonic()
 
     def open_points(self) -> np.ndarray:
         """Points a neighbour may still seed: pending, or tried from scratch only."""
@@ -1585,18 +1925,22 @@ class _Sweep:
         return out_tasks
 
     def mark_unreached(self) -> None:
-        """Nothing converged reaches the pending points: record why; the sweep is done."""
+        """Nothing converged reaches the pending points: record why (never tried, so
+        ``not_reached``, not ``no_gait``); the sweep has no front left."""
         store, opt = self.store, self.opt
+        failed = bool(np.any(store.status == Status.FAILED))
         for i in np.nonzero(store.status == Status.PENDING)[0]:
-            store.status[i] = Status.NO_GAIT
+            store.status[i] = Status.NOT_REACHED
             store.message[i] = (
                 "not reached: no converged neighbour (the gait's regions found do not "
                 "extend here)" + (f", and no gait from scratch on the restart lattice "
                                   f"(stride {opt.restart_stride})"
-                                  if opt.restart_stride and opt.islands else ""))
+                                  if opt.restart_stride and opt.islands else "")
+                + ("; some points failed, a region may reach this one when they are tried "
+                   "again" if failed else ""))
             store.floats["computed_at"][i] = time.time()
         store.front = None
-        self.complete = True
+        self.exhausted = True
 
     def run_front(self, backend, doc: dict, front: tuple[str, int, list[int]],
                   limit: float) -> None:
@@ -1612,17 +1956,18 @@ class _Sweep:
         runner = _SerialBackend() if kind == "scratch" and len(tasks) == 1 else backend
         for chunk, res in runner.run(doc, chunks):
             if isinstance(res, Exception):
-                text = f"{type(res).__name__}: {' '.join(str(res).split())}"
-                res = [PointOutcome(t.index, Status.FAILED, f"task failed: {text}")
-                       for t in chunk]
+                text = (str(res) if isinstance(res, _LostWorker) else
+                        f"task failed: {type(res).__name__}: {' '.join(str(res).split())}")
+                res = [PointOutcome(t.index, Status.FAILED, text) for t in chunk]
             for r in res:
                 store.record(r, wave)
                 self.solves += r.attempts
                 self.touched.add(r.index)
             self.dispatched += len(res)
             if self.progress is not None:
-                self.progress(SweepProgress(int(np.sum(store.status != Status.PENDING)),
-                                            store.n, len(self.touched), self.counts(), wave))
+                pending = int(np.sum(store.status == Status.PENDING))
+                self.progress(SweepProgress(store.n - pending, store.n, len(self.touched),
+                                            self.counts(), wave, pending))
 
     def run(self, backend, doc: dict) -> None:
         """Fronts until none is left (``complete``) or ``max_points`` are dispatched."""
@@ -1637,8 +1982,7 @@ class _Sweep:
             self.run_front(backend, doc, front, limit)
             if (self.path is not None
                     and time.monotonic() - self.last_save >= self.opt.checkpoint_seconds):
-                self.save(False)
-                self.last_save = time.monotonic()
+                self.save()
 
 
 def run_sweep(
@@ -1707,27 +2051,37 @@ def run_sweep(
             raise OptionError(f"start point {dict(s)}: {sorted(unknown)[0]!r} is not a swept "
                               "parameter")
     start_pts = _start_points(problem, axes, store.shape, starts)
-    path = _open_output(out, store)
-    skipped = int(np.sum(store.status != Status.PENDING))
-    doc = {**problem.document(), "verify": opt.verify, "rediscover": opt.rediscover,
-           "substeps": opt.substeps}
-    backend_name = opt.resolved_backend(client)
-    sweep = _Sweep(store, P, energies, start_pts, opt, path, progress)
-    backend = None
-    try:
-        backend = _make_backend(backend_name, opt, doc, client, executor)
-        sweep.run(backend, doc)
-    finally:
-        # an interrupt or error keeps everything finished so far
-        with contextlib.suppress(Exception):
-            if not sweep.complete:
-                sweep.save(False)
-        if backend is not None:
-            backend.close()
-    if sweep.complete:
-        sweep.save(True)
+    with _OutputLock(out):
+        path = _open_output(out, store)
+        skipped = int(np.sum(store.status != Status.PENDING))
+        doc = {**problem.document(), "verify": opt.verify, "rediscover": opt.rediscover,
+               "substeps": opt.substeps}
+        backend_name = opt.resolved_backend(client)
+        sweep = _Sweep(store, P, energies, start_pts, opt, path, progress)
+        backend = None
+        finished = False
+        try:
+            with signals.converting():
+                backend = _make_backend(backend_name, opt, doc, client, executor)
+                sweep.run(backend, doc)
+            finished = True
+        finally:
+            try:
+                if finished:
+                    sweep.save()
+                else:
+                    # an interrupt or an error keeps everything finished so far (a failing
+                    # save must not hide why the sweep stopped)
+                    with contextlib.suppress(Exception):
+                        sweep.save()
+            finally:
+                if backend is not None:
+                    # interrupted: running tasks are abandoned, not waited for
+                    backend.close(abandon=not finished)
+    failed = int(np.sum(store.status == Status.FAILED))
     return SweepResult(store.to_dataset(sweep.complete), path, sweep.complete,
                        len(sweep.touched), skipped, sweep.solves,
                        time.perf_counter() - t_start, backend_name,
-                       1 if backend is None else int(backend.workers))
+                       1 if backend is None else int(backend.workers),
+                       failed=failed if sweep.exhausted else 0)
 
