@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
 
 from edubot_opt.cli.common import (
+    EXIT_FAILED,
     EXIT_OK,
     EXIT_STOPPED,
     EXIT_USAGE,
@@ -33,15 +35,34 @@ __all__ = ["add_parser", "cmd_sweep", "EXIT_CODES_TEXT"]
 
 EXIT_CODES_TEXT = """\
 exit codes:
-  0  every grid point has a result (converged, inadmissible, no gait or failed:
-     a point without a gait is a finding, not an error)
-  2  usage error: bad option, grid, tie or parameter value, or an --out file of
-     another sweep (one line on stderr)
+  0  every grid point has a definitive result (converged, inadmissible, no gait,
+     or not reached: a point without a gait is a finding, not an error)
+  2  usage error: bad option, grid, tie or parameter value; an --out file of
+     another sweep, not a sweep file, damaged or edited, or being written by
+     another sweep; a grid over the size limit without --yes; a Dask scheduler
+     that cannot be reached (one line on stderr)
   3  stopped after --max-points new points; run the same command again to go on
-  130  interrupted (Ctrl-C): the points finished so far are saved in --out"""
+  4  some points failed (a solver error or a lost worker process, the reason
+     is stored per point); running the same command again re-attempts them
+  130  interrupted (Ctrl-C, SIGINT): the points finished so far are saved in --out
+  143  terminated (SIGTERM): as for 130"""
+
+#: grids with more points need --yes (a 100 x 100 grid passes)
+LARGE_GRID = 10_000
 
 #: first event of each named gait's half-stride (from problems/edubot.GAIT_ENDS)
 SWEEP_GAITS = ("dominant", "suppressed")
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (v >= 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
 
 
 def _grid_arg(text: str):
@@ -94,7 +115,18 @@ def add_parser(sub) -> None:
                     "the end); points already in it are skipped")
     be = sp.add_mutually_exclusive_group()
     be.add_argument("--workers", type=positive_int, default=None, metavar="N",
-                    help="local worker processes (default: one per core; 1: this process)")
+                    help="local worker processes (default: one per core; 1: this process); "
+                    "at most the cores available unless --force-workers")
+    sp.add_argument("--force-workers", action="store_true",
+                    help="start --workers N processes even if N exceeds the cores available")
+    sp.add_argument("--yes", action="store_true",
+                    help=f"run a grid of more than {LARGE_GRID} points (without it such a grid "
+                    "prints its size and an estimate of the file size and exits 2)")
+    sp.add_argument("--checkpoint", type=nonnegative_float, default=30.0, metavar="SECONDS",
+                    help="save --out at the end of a front at most this often (default 30; 0: "
+                    "after every front); always saved at the end and on Ctrl-C or SIGTERM")
+    sp.add_argument("--connect-timeout", type=positive_float, default=30.0, metavar="SECONDS",
+                    help="--scheduler: seconds to wait for the Dask scheduler (default 30)")
     be.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run on a Dask distributed cluster, e.g. tcp://10.0.0.5:8786")
     sp.add_argument("--energy", type=positive_float, default=None, metavar="E",
@@ -196,8 +228,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     problem = _sweep_problem(setup, args)
     if args.restart_stride < 0:
         raise OptionError(f"--restart-stride {args.restart_stride} is invalid: must be >= 0")
-    if args.out:
+    if args.out is not None:
+        if not args.out.strip():
+            raise OptionError("--out '' is invalid: give a file name such as map.nc")
         check_writable(args.out, "--out", create=False)
+    _check_grid_size(setup, args)
+    workers = _workers(args)
     if args.plot:
         if len(args.grid) != 2:
             raise OptionError(f"--plot draws maps of two swept parameters; the grid has "
@@ -215,9 +251,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                                   f"is not swept ({', '.join(sorted(names))})")
             branches.append(br)
     options = SweepOptions(
-        workers=args.workers or 0, scheduler=args.scheduler,
+        workers=workers, scheduler=args.scheduler,
         backend="dask" if args.scheduler else "auto", restart_stride=args.restart_stride,
-        islands=args.islands,
+        islands=args.islands, checkpoint_seconds=args.checkpoint,
+        connect_timeout=args.connect_timeout,
         fallback=args.fallback, verify=args.verify, max_points=args.max_points or 0)
 
     bar = None
@@ -228,7 +265,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         bar = tqdm(total=total, unit="point", file=sys.stderr, leave=False, desc="sweep")
 
     def progress(pr) -> None:
-        bar.n = pr.done
+        # the points this run solves: those done and those it may still reach (points
+        # taken from --out and points no region reaches are not counted)
+        bar.total = pr.new + pr.pending
+        bar.n = pr.new
         bar.set_postfix_str(f"front {pr.wave}, {pr.counts['converged']} converged",
                             refresh=False)
         bar.refresh()
@@ -264,7 +304,55 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         error_line(problem_text)
     if problems:
         return EXIT_USAGE
-    return EXIT_OK if res.complete else EXIT_STOPPED
+    if res.complete:
+        return EXIT_OK
+    return EXIT_FAILED if res.failed else EXIT_STOPPED
+
+
+def _workers(args) -> int:
+    """``--workers``, capped at the cores available unless ``--force-workers``."""
+    if args.workers is None:
+        return 0
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        cores = os.cpu_count() or 1
+    if args.workers > cores and not args.force_workers:
+        print(f"edubot-opt: note: --workers {args.workers} is more than the {cores} cores "
+              f"available; using {cores} (--force-workers to start {args.workers})",
+              file=sys.stderr)
+        return cores
+    return args.workers
+
+
+def _check_grid_size(setup: ModelSetup, args) -> None:
+    """A grid over :data:`LARGE_GRID` points needs ``--yes``: else its size and exit 2."""
+    from edubot_opt.core.errors import OptionError
+    from edubot_opt.study.sweep import MESSAGE_CHARS
+
+    n = int(np.prod([a.size for a in args.grid], dtype=float))
+    if n <= LARGE_GRID or args.yes:
+        return
+    sys_ = setup.system
+    d = len(sys_.require_section().chart_names)
+    # per point: the reason (fixed-width characters), the float and integer variables,
+    # and a decision vector of about 10 values per state (38 for the EduBot gaits)
+    floats = 2 * sys_.nx + 3 * d + 6 + len(sys_.output_names) + 1 + 10 * sys_.nx
+    per_point = MESSAGE_CHARS + 8 * floats + 4 * 8 + 2 * 8
+    size = n * per_point
+    memory = n * (per_point + 200)
+    grid = " x ".join(str(a.size) for a in args.grid)
+    raise OptionError(f"the grid has {n:,.0f} points ({grid}), more than {LARGE_GRID:,}: its "
+                      f"file would take up to about {_bytes(size)} and its book-keeping about "
+                      f"{_bytes(memory)} of memory; give --yes to run it, or a coarser grid")
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} TB"  # pragma: no cover
 
 
 def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]) -> None:
@@ -279,6 +367,7 @@ def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]
     print(f"gait    {args.gait}: {c['converged']} of {total} points converged and admissible "
           f"({summary['stable']} stable), {c['inadmissible']} inadmissible, "
           f"{c['no_gait']} no gait, {c['failed']} failed"
+          + (f", {c['not_reached']} not reached" if c["not_reached"] else "")
           + (f", {c['pending']} not computed yet" if c["pending"] else ""))
     if summary["sequences"]:
         print("event sequences of the converged points:")
@@ -296,7 +385,13 @@ def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]
     print(f"run     {summary['computed']} points solved ({summary['skipped']} taken from "
           f"--out), {summary['solves']} BVP solves, {res.backend} backend with "
           f"{res.workers} worker{'s' if res.workers != 1 else ''}, {res.elapsed:.1f} s")
-    status = "complete" if res.complete else "incomplete (--max-points): run again to go on"
+    if res.complete:
+        status = "complete"
+    elif res.failed:
+        status = (f"incomplete: {res.failed} point{'s' if res.failed != 1 else ''} failed (see "
+                  "their reasons); run again to re-attempt them")
+    else:
+        status = "incomplete (--max-points): run again to go on"
     print(f"status  {status}")
     if res.path is not None:
         print(f"saved   {res.path}")

@@ -1069,6 +1069,65 @@ class _LostWorker(RuntimeError):
     """A task whose worker process died every time it was tried."""
 
 
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Raise :class:`OptionError` unless a Dask scheduler answers at ``address`` in time.
+
+    ``distributed.Client`` waits without bound for a peer that accepts and stays
+    silent, and may read a reply of another protocol (an HTTP server, junk) as a
+    frame length (a ``MemoryError``), leaving a client whose ``__del__`` prints a
+    traceback later. So the scheduler is asked for its identity first, over
+    Dask's own comm layer, on a loop of its own with a deadline.
+    """
+    import asyncio
+    import threading
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    head = f"cannot connect to the Dask scheduler at {address!r}"
+    try:
+        scheme, loc = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            parse_host_port(loc)
+    except (ValueError, TypeError) as exc:
+        raise OptionError(f"{head}: {' '.join(str(exc).split())} (expected an address such as "
+                          "tcp://10.0.0.5:8786)") from None
+
+    async def identity():
+        from distributed.comm import connect
+
+        comm = await connect(address, timeout=timeout)
+        try:
+            await asyncio.wait_for(comm.write({"op": "identity", "reply": True}), timeout)
+            return await asyncio.wait_for(comm.read(), timeout)
+        finally:
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(comm.close(), 1.0)
+
+    out: list = []
+
+    def run() -> None:
+        try:
+            out.append(asyncio.run(asyncio.wait_for(identity(), timeout)))
+        except BaseException as exc:  # noqa: BLE001 - reported by the caller in one line
+            out.append(exc)
+
+    th = threading.Thread(target=run, daemon=True, name="edubot-sweep-dask-probe")
+    th.start()
+    th.join(timeout + 3.0)
+    if not out or isinstance(out[0], (asyncio.TimeoutError, TimeoutError)):
+        raise OptionError(f"{head}: no answer within {timeout:g} s (--connect-timeout)")
+    got = out[0]
+    if isinstance(got, (MemoryError, ValueError, TypeError, KeyError, EOFError)) or (
+            isinstance(got, OSError) and "handshake" in str(got)):
+        raise OptionError(f"{head}: it does not speak the Dask protocol ({type(got).__name__}: "
+                          f"{' '.join(str(got).split())[:120]})")
+    if isinstance(got, BaseException):
+        raise OptionError(f"{head}: {type(got).__name__}: {' '.join(str(got).split())[:200]}")
+    if not isinstance(got, dict) or got.get("type") != "Scheduler":
+        raise OptionError(f"{head}: the server there is not a Dask scheduler (it answered "
+                          f"{str(got)[:80]!r})")
+
+
 class _DaskBackend:
     name = "dask"
 
@@ -1080,11 +1139,13 @@ class _DaskBackend:
                               "'dask[distributed]' (or edubot_opt[dask])") from None
         self._own = client is None
         if client is None:
+            _probe_scheduler(scheduler, timeout)
             try:
                 client = Client(scheduler, timeout=timeout, set_as_default=False)
-            except (OSError, TimeoutError, ValueError) as exc:
+            except Exception as exc:  # noqa: BLE001 - any failure to connect is one line
                 raise OptionError(f"cannot connect to the Dask scheduler at {scheduler!r}: "
-                                  f"{' '.join(str(exc).split())}") from None
+                                  f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                                  ) from None
         self.client = client
         self.workers = max(1, sum(w.get("nthreads", 1) for w in
                                   client.scheduler_info().get("workers", {}).values()))
