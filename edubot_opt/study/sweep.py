@@ -510,6 +510,10 @@ class SweepOptions:
         a later call with the same file carries on.
     connect_timeout
         Seconds to wait for the Dask scheduler.
+    worker_retries
+        A task lost with its worker process (killed, out of memory, a crash in
+        native code) is tried again in a fresh pool this many times, the last
+        time alone; then its points are ``failed`` (tried again by the next run).
     """
 
     backend: str = "auto"
@@ -526,6 +530,7 @@ class SweepOptions:
     chunks_per_worker: int = 4
     max_points: int = 0
     connect_timeout: float = 30.0
+    worker_retries: int = 2
 
     def __post_init__(self) -> None:
         o = "SweepOptions"
@@ -539,6 +544,7 @@ class SweepOptions:
         check_range(o, "chunks_per_worker", self.chunks_per_worker, 1, 10**4, integer=True)
         check_range(o, "max_points", self.max_points, 0, integer=True)
         check_range(o, "connect_timeout", self.connect_timeout, 0.0, lower_strict=True)
+        check_range(o, "worker_retries", self.worker_retries, 0, 100, integer=True)
         check_choice(o, "rediscover", self.rediscover, (True, False))
         check_choice(o, "fallback", self.fallback, (True, False))
         check_choice(o, "islands", self.islands, (True, False))
@@ -927,7 +933,7 @@ class _SerialBackend:
         pass
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(parent: int) -> None:
     """Pool initializer: end this worker when the sweep's process ends, ignore Ctrl-C.
 
     Ctrl-C reaches the whole process group; the parent handles it (it saves and
@@ -939,7 +945,8 @@ def _die_with_parent() -> None:
     import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    parent = os.getppid()
+    if os.getppid() != parent:  # the sweep (PID ``parent``) died while this worker started
+        os._exit(1)
     try:
         import ctypes
 
@@ -985,7 +992,7 @@ class _PoolBackend:
         # spawn: no fork of a process holding solver threads, tqdm's monitor or a Dask loop
         return cf.ProcessPoolExecutor(max_workers=self.workers,
                                       mp_context=multiprocessing.get_context("spawn"),
-                                      initializer=_die_with_parent)
+                                      initializer=_die_with_parent, initargs=(os.getpid(),))
 
     def warm(self, doc) -> None:
         """Start the worker processes now (they import while this process works)."""
@@ -1001,38 +1008,25 @@ class _PoolBackend:
         self.warm(doc)
 
     def run(self, doc, chunks):
-        import concurrent.futures as cf
         from concurrent.futures.process import BrokenProcessPool
 
         todo = [list(c) for c in chunks]
         losses: dict[int, int] = {}  # task index -> times lost with a worker
         while todo:
+            # a task lost ``retries`` times has its last try alone, so its loss is its own,
+            # not that of a task that broke the pool beside it
+            solo = any(losses.get(t.index, 0) >= self.retries for c in todo for t in c)
             lost: list = []
-            futs: dict = {}
-            try:
-                for c in todo:
-                    try:
-                        futs[self.executor.submit(solve_chunk, doc, c)] = c
-                    except BrokenProcessPool:  # a worker died between two fronts
-                        lost.append(c)
-                for f in cf.as_completed(futs):
-                    try:
-                        yield futs[f], f.result()
-                    except BrokenProcessPool:
-                        lost.append(futs[f])
-                    except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
-                        yield futs[f], exc
-            finally:
-                for f in futs:
-                    f.cancel()
+            for group in ([[c] for c in todo] if solo else [todo]):
+                n = len(lost)
+                yield from self._round(doc, group, lost)
+                if len(lost) > n and self._own:
+                    self._renew(doc)  # a broken pool takes no more tasks
             todo = []
-            if not lost:
-                break
-            if not self._own:
+            if lost and not self._own:
                 for c in lost:
                     yield c, BrokenProcessPool("a worker process of the given executor died")
                 break
-            self._renew(doc)
             for c in lost:
                 for t in c:
                     losses[t.index] = losses.get(t.index, 0) + 1
@@ -1042,8 +1036,31 @@ class _PoolBackend:
                             "times (killed, out of memory or a crash in native code); the "
                             "point is tried again when the sweep is run again")
                     else:
-                        # alone, so a point that kills its worker takes no other with it
-                        todo.append([t])
+                        todo.append([t])  # alone: a point that kills its worker takes
+                        # fewer others with it
+
+    def _round(self, doc, chunks, lost: list):
+        """Solve ``chunks`` on the pool; those lost with a worker are appended to ``lost``."""
+        import concurrent.futures as cf
+        from concurrent.futures.process import BrokenProcessPool
+
+        futs: dict = {}
+        try:
+            for c in chunks:
+                try:
+                    futs[self.executor.submit(solve_chunk, doc, c)] = c
+                except BrokenProcessPool:  # a worker died between two fronts
+                    lost.append(c)
+            for f in cf.as_completed(futs):
+                try:
+                    yield futs[f], f.result()
+                except BrokenProcessPool:
+                    lost.append(futs[f])
+                except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
+                    yield futs[f], exc
+        finally:
+            for f in futs:
+                f.cancel()
 
     def _kill(self) -> None:
         """End the pool now: running tasks are abandoned (an interrupt, a broken pool)."""
@@ -1513,13 +1530,17 @@ def load_sweep(path: str | os.PathLike):
 
 def _check_content(ds, src: str) -> None:
     """Structure, values and checksum of a loaded sweep (``PersistenceError`` naming what)."""
+    attr = "grid"
     try:
-        grid = json.loads(ds.attrs["grid"])
-        dims = tuple(str(a["name"]) for a in grid)
-        stored = json.loads(ds.attrs["checksums"])
-        digest = ds.attrs["sha256"]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise PersistenceError(f"{src}: attribute {exc} is missing or malformed (not a "
+        dims = tuple(str(a["name"]) for a in json.loads(ds.attrs[attr]))
+        attr = "checksums"
+        stored = json.loads(ds.attrs[attr])
+        if not isinstance(stored, dict):
+            raise TypeError(attr)
+        attr = "sha256"
+        digest = str(ds.attrs[attr])
+    except (KeyError, TypeError, ValueError):
+        raise PersistenceError(f"{src}: attribute {attr!r} is missing or malformed (not a "
                                "complete sweep file)") from None
     for k in (*_POINT_VARS, "sequence_words", *stored):
         if k not in ds.variables:
@@ -1533,7 +1554,7 @@ def _check_content(ds, src: str) -> None:
     bad = ~np.isin(st, codes)
     if np.any(bad):
         i = int(np.flatnonzero(bad.ravel())[0])
-        raise PersistenceError(f"{src}: variable 'status' holds {st.ravel()[i]!r} at "
+        raise PersistenceError(f"{src}: variable 'status' holds {_plain(st.ravel()[i])!r} at "
                                f"{_where(ds, dims, i)}, not a status code "
                                f"({', '.join(f'{int(c)} {c.label}' for c in Status)})")
     conv = (st == int(Status.CONVERGED)).ravel()
@@ -1893,7 +1914,7 @@ def _make_backend(name: str, opt: SweepOptions, doc: dict, client, executor):
     if name == "serial":
         return _SerialBackend()
     if name == "processes":
-        backend = _PoolBackend(opt.n_workers(), executor)
+        backend = _PoolBackend(opt.n_workers(), executor, opt.worker_retries)
         backend.warm(doc)
         return backend
     return _DaskBackend(opt.scheduler, client, opt.connect_timeout)
