@@ -8,12 +8,13 @@ usage errors fail before any solve.
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
 from cli_helpers import assert_usage_error, run
 
-from edubot_opt.cli.main import EXIT_OK, EXIT_STOPPED, main
+from edubot_opt.cli.main import EXIT_FAILED, EXIT_OK, EXIT_STOPPED, main
 from edubot_opt.study.sweep import Status, load_sweep
 
 #: mirrored fixed point (hd, th, thd) of the damped edubot preset (README)
@@ -106,3 +107,63 @@ def test_out_file_of_another_sweep_is_refused(swept, capsys):
     code, out, err = run(capsys, "sweep", "--grid", "gamma=1.5,1.53", "--grid", "B1=8,7.8",
                          "--tie", "B2=B1", "--workers", "1", "--out", str(d / "map.nc"))
     assert_usage_error(code, out, err, "holds a sweep with another grid")
+
+
+# ========================================================= issue 12: safety
+def test_a_grid_over_the_size_limit_needs_yes(capsys):
+    code, out, err = run(capsys, "sweep", "--grid", "gamma=1.4:1.6:101", "--grid",
+                         "B1=7:8:101")
+    assert_usage_error(code, out, err, "the grid has 10,201 points (101 x 101), more than "
+                       "10,000", "MB", "give --yes to run it")
+
+
+def test_workers_are_capped_at_the_cores(tmp_path, capsys):
+    cores = len(os.sched_getaffinity(0))
+    code, out, err = run(capsys, "sweep", "--grid", "gamma=1.5,1.51", "--workers", "1000",
+                         "--max-points", "1", "--out", str(tmp_path / "m.nc"), "--json")
+    assert code == EXIT_STOPPED, err
+    assert err.strip() == (f"edubot-opt: note: --workers 1000 is more than the {cores} cores "
+                           f"available; using {cores} (--force-workers to start 1000)")
+    assert json.loads(out)["workers"] == cores
+
+
+def test_failed_points_exit_4_and_are_tried_again(tmp_path, capsys, monkeypatch):
+    from edubot_opt.orbit.solve import GaitSolver
+
+    def broken(self, *a, **kw):
+        raise RuntimeError("linear solver crashed (injected)")
+
+    out_file = tmp_path / "f.nc"
+    monkeypatch.setattr(GaitSolver, "solve", broken)
+    code, out, err = run(capsys, "sweep", "--grid", "gamma=1.5", "--workers", "1",
+                         "--out", str(out_file))
+    assert code == EXIT_FAILED, err
+    assert "1 failed" in out and "run again to re-attempt them" in out
+    ds = load_sweep(out_file)
+    assert int(ds.status.values[0]) == Status.FAILED and ds.attrs["complete"] == 0
+    assert "linear solver crashed (injected)" in str(ds.message.values[0])
+    monkeypatch.undo()
+    code, out, err = run(capsys, "sweep", "--grid", "gamma=1.5", "--workers", "1",
+                         "--out", str(out_file))
+    assert code == EXIT_OK, err
+    assert "1 points solved (0 taken from --out)" in out and "status  complete" in out
+
+
+def test_an_edited_or_foreign_out_file_is_refused_untouched(swept, tmp_path, capsys):
+    import xarray as xr
+
+    _, _, _, d = swept
+    with xr.open_dataset(d / "map.nc", engine="scipy", decode_times=False) as ds:
+        ds = ds.load()
+    ds["q0"].values = ds["q0"].values + 0.1
+    edited = tmp_path / "edited.nc"
+    ds.to_netcdf(edited, engine="scipy")
+    before = edited.read_bytes()
+    code, out, err = run(capsys, "sweep", *GRID, "--workers", "1", "--out", str(edited))
+    assert_usage_error(code, out, err, "variable 'q0' does not match its checksum")
+    assert edited.read_bytes() == before
+    other = tmp_path / "branch.json"
+    other.write_text('{"schema": "edubot_opt.branch"}')
+    code, out, err = run(capsys, "sweep", *GRID, "--workers", "1", "--out", str(other))
+    assert_usage_error(code, out, err, "is not a readable netCDF sweep file")
+    assert other.read_text() == '{"schema": "edubot_opt.branch"}'

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -348,11 +349,8 @@ def _check_grid_size(setup: ModelSetup, args) -> None:
 
 
 def _bytes(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB"):
-        if n < 1000 or unit == "TB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1000
-    return f"{n:.1f} TB"  # pragma: no cover
+    k = min(int(math.log10(max(n, 1.0)) // 3), 4)
+    return f"{n / 1000**k:.1f} {('B', 'kB', 'MB', 'GB', 'TB')[k]}"
 
 
 def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]) -> None:
