@@ -29,7 +29,8 @@ from edubot_opt.cli.common import (
     units_json,
 )
 from edubot_opt.cli.fixed_point import UNITS
-from edubot_opt.core.errors import EdubotOptError, ParameterError
+from edubot_opt.cli.simulate import _init_state, _start
+from edubot_opt.core.errors import EdubotOptError, OptionError, ParameterError
 from edubot_opt.core.jsonio import multipliers_json
 
 __all__ = ["add_parser", "cmd_sweep", "EXIT_CODES_TEXT"]
@@ -89,7 +90,8 @@ def add_parser(sub) -> None:
     sp = sub.add_parser(
         "sweep",
         help="solve an EduBot gait over a parameter grid (existence/stability maps)",
-        description="Solve a named period-one EduBot gait at every point of a parameter grid and\n"
+        description="Solve a named period-one EduBot gait (or, with --period N, an orbit that\n"
+        "repeats after N half-strides) at every point of a parameter grid and\n"
         "record, per point, its touchdown state, multipliers, spectral radius, stability,\n"
         "maximum roll, event sequence and a status (converged, inadmissible, no gait,\n"
         "failed, with the reason). The point nearest the preset is solved from scratch;\n"
@@ -101,8 +103,21 @@ def add_parser(sub) -> None:
         epilog=EXIT_CODES_TEXT,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sp.add_argument("--gait", choices=SWEEP_GAITS, default="dominant",
+    sp.add_argument("--gait", choices=SWEEP_GAITS, default=None,
                     help="dominant (the k1 spring lands first, default) or suppressed")
+    per = sp.add_argument_group(
+        "period-n gaits",
+        "instead of a named gait, an orbit that repeats after N half-strides (as "
+        "'fixed-point --period N'): solved from --init at the start point, then seeded from "
+        "converged neighbours; its multipliers are those of the N-half-stride map")
+    per.add_argument("--period", type=positive_int, default=None, metavar="N",
+                     help="sweep the N-half-stride orbit through --init")
+    per.add_argument("--init", type=_init_state, default=None, metavar="TH,HD,THD",
+                     help="--period: a touchdown on the orbit at the start point: roll angle "
+                     "(rad), vertical rate (m/s), roll rate (rad/s), as in 'simulate'")
+    per.add_argument("--sequence", default=None, metavar="WORD",
+                     help="--period: the N-half-stride event word, quoted (default: the one "
+                     "the simulation from --init follows)")
     sp.add_argument("--grid", dest="grid", action="append", default=[], type=_grid_arg,
                     metavar="NAME=START:STOP:N", required=True,
                     help="a swept parameter with N values from START to STOP (repeatable: one "
@@ -182,10 +197,44 @@ def _sweep_problem(setup: ModelSetup, args: argparse.Namespace):
         if name in setup.overrides:
             raise ParameterError(f"{name} is both set (--set {name}={setup.overrides[name]:g}) "
                                  "and swept or tied; give one")
-    gait = GaitSpec(args.gait, finder="edubot_opt_problems.edubot:edubot_gait_from_seeds",
-                    first_event=GAIT_ENDS[args.gait][0])
+    if args.period is not None:
+        q = _period_start(setup, args)
+        gait = GaitSpec(f"period-{args.period}", q=q, sequence=args.sequence,
+                        half_strides=args.period)
+    else:
+        for opt, given in (("--init", args.init), ("--sequence", args.sequence)):
+            if given is not None:
+                raise OptionError(f"{opt} belongs to --period N (a period-n orbit); a named "
+                                  "--gait is found by the model's own seeds")
+        name = args.gait or "dominant"
+        gait = GaitSpec(name, finder="edubot_opt_problems.edubot:edubot_gait_from_seeds",
+                        first_event=GAIT_ENDS[name][0])
     return SweepProblem(setup.system, gait, params=setup.overrides, preset=setup.preset.name,
                         energy=energy, roll_state="th")
+
+
+def _period_start(setup: ModelSetup, args) -> tuple[float, ...]:
+    """Chart coordinates of ``--init`` for ``--period`` (usage errors before any work)."""
+    from edubot_opt.orbit.periodic import period_closing, word_half_strides
+    from edubot_opt.orbit.transcription import Schedule
+
+    if args.gait is not None:
+        raise OptionError("--gait names a period-one gait; --period N sweeps the orbit through "
+                          "--init instead: give one or the other")
+    if args.init is None:
+        raise OptionError("--period N needs --init TH,HD,THD: a touchdown on the orbit at the "
+                          "start point")
+    if args.sequence is not None:
+        n = word_half_strides(setup.system, args.sequence)  # ModelError: impossible event
+        if n != args.period:
+            raise OptionError(f"--sequence {args.sequence!r} has {n} half-stride"
+                              f"{'s' if n != 1 else ''} (section events after its first), "
+                              f"--period says {args.period}")
+        Schedule.from_sequence(setup.system, args.sequence,
+                               period_closing(setup.system, args.period))  # does it close?
+    _, x0 = _start(setup, args.init)
+    q = np.asarray(setup.system.function("chart")(x0, setup.p)).ravel()
+    return tuple(float(v) for v in q)
 
 
 def _sweep_points_json(ds) -> list[dict]:
@@ -215,13 +264,13 @@ def _sweep_points_json(ds) -> list[dict]:
             "spectral_radius": float(pt["spectral_radius"]) if conv else None,
             "stable": bool(pt["stable"]) if conv else None,
             "max_roll": float(pt["max_roll"]) if sid >= 0 else None,
+            "half_strides": int(pt["half_strides"]) if sid >= 0 else None,
         })
     return out
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``edubot-opt sweep``: a named gait over a parameter grid."""
-    from edubot_opt.core.errors import OptionError
     from edubot_opt.study.sweep import SweepOptions, run_sweep
 
     setup = model_from_args(args)
@@ -294,13 +343,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     summary = res.to_dict()
     if args.json:
         out = {"model": model_json(setup), "parameters": setup.params,
-               "overrides": setup.overrides, "gait": args.gait,
+               "overrides": setup.overrides, "gait": problem.gait.name,
+               "half_strides": problem.gait.half_strides,
                "grid": [a.to_dict() for a in args.grid], "ties": [t.to_dict() for t in args.ties],
                **summary, "figures": figures, "points": _sweep_points_json(res.dataset)}
         print_json("sweep", out, units_json(setup.system, {**UNITS, "max_roll": "rad",
                                                               "elapsed": "s"}))
     else:
-        _print_sweep(setup, args, res, summary, figures)
+        _print_sweep(setup, args, problem.gait.name, res, summary, figures)
     for problem_text in problems:
         error_line(problem_text)
     if problems:
@@ -328,7 +378,6 @@ def _workers(args) -> int:
 
 def _check_grid_size(setup: ModelSetup, args) -> None:
     """A grid over :data:`LARGE_GRID` points needs ``--yes``: else its size and exit 2."""
-    from edubot_opt.core.errors import OptionError
     from edubot_opt.study.sweep import MESSAGE_CHARS
 
     n = int(np.prod([a.size for a in args.grid], dtype=float))
@@ -353,7 +402,8 @@ def _bytes(n: float) -> str:
     return f"{n / 1000**k:.1f} {('B', 'kB', 'MB', 'GB', 'TB')[k]}"
 
 
-def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]) -> None:
+def _print_sweep(setup: ModelSetup, args, gait: str, res, summary: dict,
+                 figures: list[str]) -> None:
     for line in params_lines(setup):
         print(line)
     grid = " x ".join(f"{a.name} [{a.values[0]:g} .. {a.values[-1]:g}, {a.size}]"
@@ -362,7 +412,7 @@ def _print_sweep(setup: ModelSetup, args, res, summary: dict, figures: list[str]
     print(f"grid    {grid}{ties}")
     c = summary["counts"]
     total = sum(c.values())
-    print(f"gait    {args.gait}: {c['converged']} of {total} points converged and admissible "
+    print(f"gait    {gait}: {c['converged']} of {total} points converged and admissible "
           f"({summary['stable']} stable), {c['inadmissible']} inadmissible, "
           f"{c['no_gait']} no gait, {c['failed']} failed"
           + (f", {c['not_reached']} not reached" if c["not_reached"] else "")

@@ -304,6 +304,14 @@ class GaitSpec:
     first_event
         If set, a solution counts as this gait only if its word starts with this
         event (a re-discovered sequence must still land on the same leg).
+    half_strides
+        The period ``n`` of the gait in half-strides (section crossings): with
+        ``n > 1`` the gait is solved from scratch by
+        :func:`~edubot_opt.orbit.periodic.solve_period_n` from ``q`` (over
+        ``sequence``, else the simulated ``n``-half-stride word), the BVP closes
+        with ``S^n`` and the multipliers are those of the ``n``-half-stride map.
+        Event words are not re-discovered for ``n > 1`` (those re-posings are
+        period-one words).
     """
 
     name: str
@@ -312,6 +320,7 @@ class GaitSpec:
     sequence: tuple[str, ...] | None = None
     settle: int = 0
     first_event: str | None = None
+    half_strides: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -336,12 +345,18 @@ class GaitSpec:
             object.__setattr__(self, "sequence",
                                tuple(seq.split()) if isinstance(seq, str) else tuple(seq))
         check_range("GaitSpec", "settle", self.settle, 0, 10**6, integer=True)
+        check_range("GaitSpec", "half_strides", self.half_strides, 1, 10_000, integer=True)
+        if self.half_strides > 1 and (self.q is None or self.settle):
+            raise OptionError(f"GaitSpec.half_strides = {self.half_strides} needs a section "
+                              "state q (and settle = 0): a period-n gait is posed from a state "
+                              "on its orbit")
 
     def to_dict(self) -> dict:
         return {"name": self.name, "finder": self.finder,
                 "q": None if self.q is None else list(self.q),
                 "sequence": None if self.sequence is None else list(self.sequence),
-                "settle": self.settle, "first_event": self.first_event}
+                "settle": self.settle, "first_event": self.first_event,
+                "half_strides": self.half_strides}
 
 
 def _import_finder(ref: str) -> Callable:
@@ -413,9 +428,21 @@ class SweepProblem:
                                      f"{', '.join(self.system.parameter_names)}")
         # the workers must be able to rebuild the model: fail here, not in every task
         model_from_info(self.system.info, self.system.name)
+        n = self.gait.half_strides
         if self.transcription is None:
             closing = "symmetry" if sec.symmetry is not None else "periodic"
+            if n > 1:
+                from edubot_opt.orbit.periodic import period_closing
+
+                closing = period_closing(self.system, n)
             object.__setattr__(self, "transcription", TranscriptionOptions(closing=closing))
+        if n > 1 and self.gait.sequence is not None:
+            from edubot_opt.orbit.periodic import word_half_strides
+
+            k = word_half_strides(self.system, self.gait.sequence)
+            if k != n:
+                raise OptionError(f"GaitSpec.sequence {' '.join(self.gait.sequence)!r} has {k} "
+                                  f"half-strides, GaitSpec.half_strides is {n}")
         if self.solve_options is None:
             object.__setattr__(self, "solve_options", SolveOptions())
         if self.gait.q is not None and len(self.gait.q) != len(sec.chart_names):
@@ -623,6 +650,7 @@ class PointOutcome:
     attempts: int = 0
     measures: Mapping[str, float] = field(default_factory=dict)
     solve_time: float = math.nan
+    half_strides: int = 0  #: the orbit's period in half-strides (0: no orbit)
 
     @property
     def success(self) -> bool:
@@ -690,6 +718,8 @@ class _Worker:
         self.verify = doc["verify"]
         self.rediscover = doc["rediscover"]
         self.substeps = int(doc["substeps"])
+        if self.gait.half_strides > 1:
+            self.rediscover = False  # re-posings are period-one words
         self.solvers: dict = {}  # (events, nodes) -> GaitSolver
         self.finder = _import_finder(self.gait.finder) if self.gait.finder else None
 
@@ -753,6 +783,13 @@ class _Worker:
         from edubot_opt.orbit.gaits import solve_gait
 
         g = self.gait
+        if g.half_strides > 1:
+            from edubot_opt.orbit.periodic import solve_period_n
+
+            return solve_period_n(self.system, p, g.q, g.half_strides, sequence=g.sequence,
+                                  closing=self.transcription.closing, energy=energy,
+                                  energy_output=self.energy_output,
+                                  transcription=self.transcription, options=self.solve_options)
         if self.finder is not None:
             kw = {"transcription": self.transcription, "options": self.solve_options}
             try:
@@ -880,7 +917,7 @@ class _Worker:
             admissible=bool(sol.admissible), period=float(sol.period),
             residual=float(sol.residual), error_estimate=float(sol.error_estimate),
             iterations=int(sol.iterations), attempts=attempts, measures=meas,
-            solve_time=time.perf_counter() - t0, **kw)
+            solve_time=time.perf_counter() - t0, half_strides=int(sol.half_strides), **kw)
 
 
 #: per-process workers, by the digest of their problem document
@@ -1225,6 +1262,7 @@ class _Store:
         self.admissible = np.zeros(n, bool)
         self.iterations = np.full(n, -1, np.int32)
         self.attempts = np.zeros(n, np.int32)
+        self.half_strides = np.zeros(n, np.int32)
         self.floats = {k: np.full(n, np.nan) for k in _FLOAT_VARS}
         names = [f"max_abs_{s}" for s in sys.state_names] + [f"max_{o}" for o in sys.output_names]
         if problem.roll_state is not None:
@@ -1263,6 +1301,7 @@ class _Store:
         self.admissible[i] = r.admissible
         self.iterations[i] = r.iterations
         self.attempts[i] = r.attempts
+        self.half_strides[i] = r.half_strides
         for k in ("spectral_radius", "period", "residual", "error_estimate", "solve_time"):
             self.floats[k][i] = getattr(r, k)
         self.floats["computed_at"][i] = time.time()
@@ -1279,6 +1318,7 @@ class _Store:
                      + " x ".join(a.name for a in self.axes),
             "model": doc["model"]["name"],
             "gait": doc["gait"]["name"],
+            "half_strides": int(self.problem.gait.half_strides),
             "problem": json.dumps(doc, sort_keys=True),
             "parameters": json.dumps(self.problem.system.param_dict(
                 self.problem.values({})), sort_keys=True),
@@ -1343,6 +1383,9 @@ class _Store:
             "admissible": (dims, grid(self.admissible)),
             "iterations": (dims, grid(self.iterations)),
             "attempts": (dims, grid(self.attempts), {"long_name": "BVP solves tried"}),
+            "half_strides": (dims, grid(self.half_strides),
+                             {"long_name": "period of the orbit in half-strides (section "
+                                           "crossings; 0: no orbit)"}),
             "wave": (dims, grid(self.wave), {"long_name": "front in which the point was solved"}),
             "seed_from": (dims, grid(self.seed_from),
                           {"long_name": "flat grid index of the neighbour that seeded the "
@@ -1399,6 +1442,7 @@ class _Store:
         self.admissible[:] = flat["admissible"].astype(bool)
         self.iterations[:] = flat["iterations"]
         self.attempts[:] = flat["attempts"]
+        self.half_strides[:] = flat["half_strides"]
         for k in self.floats:
             self.floats[k][:] = flat[k]
         for k in self.measures:
@@ -1425,7 +1469,7 @@ def _version() -> str:
 #: per-point variables every sweep file holds (leading dimensions: the grid's)
 _POINT_VARS = ("status", "message", "sequence_id", "z0", "q0", "multiplier_re",
                "multiplier_im", "stable", "admissible", "iterations", "attempts", "wave",
-               "seed_from", "w", "w_size", "nodes", *_FLOAT_VARS)
+               "seed_from", "w", "w_size", "nodes", "half_strides", *_FLOAT_VARS)
 #: attributes not covered by the checksum (they hold it)
 _CHECKSUM_ATTRS = ("sha256", "checksums")
 
