@@ -41,7 +41,8 @@ __all__ = ["plot_stability_map", "plot_sequence_map", "plot_measure_map", "save_
 _STATUS_MARKERS = {
     Status.NO_GAIT: ("x", "0.55", "no gait"),
     Status.INADMISSIBLE: ("o", "tab:orange", "inadmissible"),
-    Status.FAILED: ("X", "tab:red", "solver failed"),
+    Status.FAILED: ("X", "tab:red", "failed (tried again by the next run)"),
+    Status.NOT_REACHED: ("+", "0.7", "not reached"),
     Status.PENDING: (".", "0.3", "not computed"),
 }
 
