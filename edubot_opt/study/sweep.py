@@ -34,7 +34,14 @@ Gaits are found along their connected regions, in *fronts*:
   points of a coarse lattice (every ``restart_stride``-th index along each
   axis) are solved from scratch; with ``islands`` this is done whenever the
   found regions are exhausted, which finds regions not connected to the first.
-  Points still unreached at the end are recorded as ``no_gait`` with that reason.
+  Points still unreached at the end were never tried: they are recorded as
+  ``not_reached`` (not ``no_gait``) with that reason.
+
+A point whose solver raised, or whose worker process died every time it was
+given the point (a lost task is first solved again in a fresh pool), is
+``failed`` with the reason; a sweep is complete only when no point is pending
+or failed, and a later run with the same file tries failed and unreached
+points again.
 
 All points of a front are independent, so a front is dispatched in parallel:
 in-process (``serial``), to a local process pool (``processes``, the default,
@@ -50,7 +57,12 @@ saved as netCDF3 (``engine='scipy'``, no binary dependency) and written
 atomically at checkpoints and at the end. A sweep writing to an existing file
 skips every point the file already holds (and refuses a file of another
 model, gait, grid or settings), so an interrupted sweep resumes where it
-stopped and recomputes nothing.
+stopped and recomputes nothing. The file carries the SHA-256 of its content,
+verified on load with its structure and values (an edited or damaged file is
+refused, naming the variable), and ``OUT.lock`` stops a second process from
+writing the same file while a sweep runs. SIGINT and SIGTERM (through
+:mod:`edubot_opt.core.signals`) save every finished point before the sweep
+stops; pool workers ignore Ctrl-C (their parent handles it) and die with it.
 """
 
 from __future__ import annotations
@@ -1229,7 +1241,10 @@ class _DaskBackend:
     def close(self, abandon: bool = False) -> None:
         if self._own:
             with contextlib.suppress(Exception):
-                self.client.close(timeout=5 if abandon else None)
+                if abandon:
+                    self.client.close(timeout=5)
+                else:
+                    self.client.close()
 
 
 # ==================================================================== store
