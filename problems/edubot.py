@@ -41,6 +41,44 @@ PARAMETER_NAMES = ("M", "J", "w", "l0", "g", "k1", "k2", "B1", "B2", "gamma")
 
 _POS = {"lower": 0.0, "lower_strict": True}
 
+#: smallest admissible time scale of the EduBot dynamics (s). The simulator's DOP853
+#: and the BVP's fixed RK steps need tens of steps per time scale, over horizons of
+#: 5-25 s (a return map's ``t_max``, ``simulate``'s ``5 + N``): at 1e-3 s that is about
+#: 1e6 steps, a few seconds; at 1e-4 s the standing robot's roll alone took 90 s for 8 s
+#: of motion, and a BVP segment of ~0.1 s would need more shooting intervals than step
+#: control allows (64 x 12 steps). The bound still admits any leg spring: at the
+#: default mass it is k <= M / (1e-3 s)^2 = 3.3e6 N/m, a leg compressing 10 um under the
+#: robot's weight (a rigid rod, not a spring), and a roll inertia down to 1/400 of the
+#: uniform rod's M w^2 / 3 at the paper's k2 (a radius of gyration of 2 mm for legs 8 cm apart).
+MIN_TIME_SCALE = 1e-3
+
+
+def _time_scales(sysm: HybridSystem, damped: bool) -> None:
+    """Declare the fastest time scales of the model (see :data:`MIN_TIME_SCALE`)."""
+    M, J, w, l0, g = (sysm.sym(n) for n in ("M", "J", "w", "l0", "g"))
+    k = ca.fmax(sysm.sym("k1"), sysm.sym("k2"))
+    label = "k"
+    if damped:
+        # after maximum compression the leg is the stiffer spring gamma k
+        k, label = sysm.sym("gamma") * k, "gamma k"
+    why = ("the flow then varies faster than any integrator step over the simulation "
+           f"horizon (the stiffest leg spring {label} with k = max(k1, k2))")
+    sysm.add_time_scale(f"heave sqrt(M / ({label}))", ca.sqrt(M / k), MIN_TIME_SCALE, why)
+    sysm.add_time_scale(f"roll sqrt(J / ({label} w^2))", ca.sqrt(J / (k * w**2)),
+                        MIN_TIME_SCALE, why)
+    # a touchdown at rest length l0 falls from about l0: sqrt(l0 / g) is the flight's scale
+    sysm.add_time_scale("fall sqrt(l0 / g)", ca.sqrt(l0 / g), MIN_TIME_SCALE,
+                        "a flight shorter than this is below any integrator step")
+    if damped:
+        B = ca.fmax(sysm.sym("B1"), sysm.sym("B2"))
+        # a damper relaxes the leg at rate B / M (heave), B w^2 / J (roll)
+        sysm.add_time_scale("heave damping M / B", M / B, MIN_TIME_SCALE,
+                            "a damper this strong relaxes faster than any integrator step "
+                            "(B = max(B1, B2))")
+        sysm.add_time_scale("roll damping J / (B w^2)", J / (B * w**2), MIN_TIME_SCALE,
+                            "a damper this strong relaxes faster than any integrator step "
+                            "(B = max(B1, B2))")
+
 
 def _parameters(variant: str) -> list[Parameter]:
     ps = [
@@ -99,7 +137,10 @@ def edubot_model(
         ],
         _parameters(variant),
         description=__doc__.split("\n\n")[0],
+        # one preset serves both variants: the conservative model ignores the dampers
+        ignored_parameters=("B1", "B2", "gamma"),
     )
+    _time_scales(sysm, damped)
     h, hd, th, thd = (sysm.sym(n) for n in ("h", "hd", "th", "thd"))
     M, J, w, l0, g = (sysm.sym(n) for n in ("M", "J", "w", "l0", "g"))
     k = {1: sysm.sym("k1"), 2: sysm.sym("k2")}

@@ -148,7 +148,7 @@ def bouncing_ball(restitution):
 def test_zeno_bouncing_ball():
     ball = bouncing_ball(0.5)
     start = time.perf_counter()
-    res = simulate(ball, [1.0, 0.0], "fall", {}, options=SimOptions(t_max=10.0))
+    res = simulate(ball, [1.0, 0.0], "fall", ball.param_vector(), options=SimOptions(t_max=10.0))
     elapsed = time.perf_counter() - start
     assert res.status is SimStatus.ZENO, res.message
     assert "Zeno" in res.message
@@ -161,7 +161,8 @@ def test_zeno_bouncing_ball():
 
 
 def test_elastic_ball_is_not_zeno():
-    res = simulate(bouncing_ball(1.0), [1.0, 0.0], "fall", {}, options=SimOptions(t_max=3.0))
+    ball = bouncing_ball(1.0)
+    res = simulate(ball, [1.0, 0.0], "fall", ball.param_vector(), options=SimOptions(t_max=3.0))
     assert res.status is SimStatus.TIME_LIMIT
     # impacts every 2 sqrt(2 / g) after the first
     times = np.array([e.time for e in res.events])

@@ -29,7 +29,8 @@ import casadi as ca
 import numpy as np
 
 from edubot_opt.core.cache import FunctionCache
-from edubot_opt.core.errors import ModelError, ParameterError
+from edubot_opt.core.errors import ModelError, ParameterError, StateError
+from edubot_opt.core.validate import check_vector
 
 __all__ = [
     "StateVar",
@@ -39,6 +40,7 @@ __all__ = [
     "Terminal",
     "Symmetry",
     "Section",
+    "TimeScale",
     "HybridSystem",
 ]
 
@@ -86,6 +88,11 @@ class Parameter:
 
     def validate(self, value: object) -> float:
         """Return ``value`` as a float or raise :class:`ParameterError`."""
+        if isinstance(value, (bool, np.bool_, complex, np.complexfloating)):
+            raise ParameterError(
+                f"parameter {self.name} = {value!r} is not a real number; valid: "
+                f"{self.range_text()}"
+            )
         try:
             v = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
@@ -103,6 +110,33 @@ class Parameter:
                 f"{self.name} must be finite and {self.range_text()}"
             )
         return v
+
+
+@dataclass(frozen=True)
+class TimeScale:
+    """A time scale of the dynamics, as a function of the parameters.
+
+    Parameter sets whose time scale is below ``minimum`` are refused by
+    :meth:`HybridSystem.param_vector`: the flow then varies faster than any
+    integrator step the simulations and transcriptions take over their horizon
+    (``reason`` says why in the model's terms).
+
+    Attributes
+    ----------
+    name
+        The formula in words, e.g. ``'roll sqrt(J / (gamma k w^2))'``.
+    expr
+        Expression in the model's parameter symbols (seconds).
+    minimum
+        Smallest admissible value (s).
+    reason
+        Why smaller values are refused.
+    """
+
+    name: str
+    expr: ca.SX
+    minimum: float
+    reason: str = ""
 
 
 @dataclass(frozen=True)
@@ -187,6 +221,11 @@ class HybridSystem:
         Model parameters, in order.
     description
         One-paragraph description for reports.
+    ignored_parameters
+        Names a parameter mapping may carry without being a parameter of this
+        model: those of its sibling variants (e.g. the damped EduBot's dampers
+        for the conservative one), so one preset serves every variant. They are
+        ignored; any other unknown name is an error.
 
     Notes
     -----
@@ -212,6 +251,7 @@ class HybridSystem:
         states: Sequence[StateVar],
         parameters: Sequence[Parameter],
         description: str = "",
+        ignored_parameters: Sequence[str] = (),
     ) -> None:
         self.name = name
         self.description = description
@@ -220,6 +260,8 @@ class HybridSystem:
         names = [s.name for s in self.states] + [q.name for q in self.parameters]
         if len(set(names)) != len(names):
             raise ModelError(f"state and parameter names must be unique, got {names}")
+        self.ignored_parameters = frozenset(ignored_parameters) - set(names)
+        self._time_scales: list[TimeScale] = []
         self.x = ca.SX.sym("x", len(self.states))
         self.p = ca.SX.sym("p", len(self.parameters))
         self._modes: dict[str, Mode] = {}
@@ -370,6 +412,30 @@ class HybridSystem:
         self._terminals.append(term)
         return term
 
+    def add_time_scale(self, name: str, expr: ca.SX, minimum: float, reason: str = "") -> TimeScale:
+        """Declare a time scale ``expr(p)`` (s) that parameter sets must keep ``>= minimum``."""
+        expr = self._column(expr, 1, f"time scale {name!r}")
+        f = ca.Function("check", [self.p], [expr], {"allow_free": True})
+        if f.has_free():
+            raise ModelError(f"time scale {name!r} depends on symbols other than the parameters")
+        if not minimum > 0:
+            raise ModelError(f"time scale {name!r}: minimum must be > 0, got {minimum!r}")
+        ts = TimeScale(name, expr, float(minimum), reason)
+        self._time_scales.append(ts)
+        return ts
+
+    @property
+    def time_scales(self) -> tuple[TimeScale, ...]:
+        return tuple(self._time_scales)
+
+    def time_scale_values(self, p: Sequence[float]) -> dict[str, float]:
+        """Values (s) of the declared time scales at parameter vector ``p``."""
+        if not self._time_scales:
+            return {}
+        f = self.function("time_scales", len(self._time_scales))
+        vals = np.asarray(f(np.asarray(p, float))).ravel()
+        return {ts.name: float(v) for ts, v in zip(self._time_scales, vals, strict=True)}
+
     def set_section(
         self,
         transitions: Sequence[tuple[str, str]],
@@ -424,17 +490,113 @@ class HybridSystem:
             f"{', '.join(self.parameter_names)}"
         )
 
-    def param_vector(self, values: Mapping[str, float] | None = None, strict: bool = False):
-        """Validated numeric parameter vector from ``values`` (defaults fill the rest).
+    def param_vector(
+        self,
+        values: Mapping[str, float] | Sequence[float] | np.ndarray | None = None,
+        strict: bool = False,
+        defaults: bool = False,
+    ) -> np.ndarray:
+        """Validated numeric parameter vector.
 
-        With ``strict=True`` names the model does not have are an error; otherwise
-        they are ignored (a preset may carry parameters of other variants).
+        Parameters
+        ----------
+        values
+            A mapping of names to values, or a vector in :attr:`parameter_names`
+            order; ``None``: every parameter's default.
+        strict
+            Also refuse the :attr:`ignored_parameters` of sibling variants.
+        defaults
+            Fill names missing from a mapping with their defaults (otherwise a
+            missing name is an error: a typo must not silently become a default).
+
+        Raises
+        ------
+        ParameterError
+            An unknown or missing name, a vector of the wrong length, a value that
+            is not a finite real number inside its range, or a parameter set whose
+            declared time scale (:meth:`add_time_scale`) is below its minimum.
         """
-        values = dict(values or {})
-        if strict:
+        if values is None:
+            p = np.array([q.default for q in self.parameters], float)
+        elif isinstance(values, Mapping):
+            names = self.parameter_names
             for k in values:
-                self.parameter(k)
-        return np.array([q.validate(values.get(q.name, q.default)) for q in self.parameters])
+                if k not in names and (strict or k not in self.ignored_parameters):
+                    near = [n for n in names if n.lower() == str(k).lower()]
+                    hint = f" (did you mean {near[0]!r}?)" if near else ""
+                    raise ParameterError(
+                        f"unknown parameter {k!r}{hint} for model {self.name}; valid names: "
+                        f"{', '.join(names)}"
+                    )
+            missing = [n for n in names if n not in values]
+            given = [q.validate(values[q.name]) for q in self.parameters if q.name in values]
+            if missing and not defaults:
+                raise ParameterError(
+                    f"missing parameter{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                    f"for model {self.name}: give every parameter ({', '.join(names)}), e.g. "
+                    "from a preset's resolve(), or pass defaults=True to fill the defaults"
+                )
+            it = iter(given)
+            p = np.array([next(it) if q.name in values else q.default for q in self.parameters])
+        else:
+            try:
+                shape = None if isinstance(values, (str, bytes)) else np.shape(values)
+            except ValueError:  # ragged
+                shape = None
+            if shape != (self.np,):
+                # a vector of another length is a shape mistake (another model's vector)
+                raise ModelError(
+                    f"expected {self.np} parameters ({', '.join(self.parameter_names)}) or a "
+                    f"mapping of them for model {self.name}, got {values!r}"
+                    + (f" (shape {shape})" if shape is not None else ""))
+            p = check_vector(f"model {self.name}", "the parameter vector", values, self.np,
+                             self.parameter_names, error=ParameterError)
+            p = np.array([q.validate(v) for q, v in zip(self.parameters, p, strict=True)])
+        self._check_time_scales(p)
+        return p
+
+    def _time_scale_text(self, ts: TimeScale, value: float, p: np.ndarray) -> str:
+        used = [q.name for q in self.parameters if ca.depends_on(ts.expr, self.sym(q.name))]
+        vals = ", ".join(f"{n} = {p[self.parameter_names.index(n)]:g}" for n in used)
+        return f"the {ts.name} time scale is {value:.3g} s ({vals})"
+
+    def fastest_time_scale(self, p: Sequence[float]) -> str:
+        """The smallest declared time scale at ``p`` and its parameters, in words ('' if none)."""
+        values = self.time_scale_values(p)
+        if not values:
+            return ""
+        k = int(np.argmin(list(values.values())))
+        return self._time_scale_text(self._time_scales[k], list(values.values())[k],
+                                     np.asarray(p, float))
+
+    def check_terminals(self, x: np.ndarray, p: np.ndarray, what: str = "the state") -> None:
+        """Raise :class:`StateError` if ``x`` is already past a terminal condition.
+
+        A terminal guard with direction ``d`` fires when ``d * g`` turns positive,
+        so states with ``d * g > 0`` (e.g. EduBot rolled beyond ``|th| = pi/2``,
+        the body below the ground) lie beyond the model's valid region: a
+        simulation from there would never see the guard cross.
+        """
+        if not self._terminals:
+            return
+        g = np.asarray(self.function("terminal_guards")(x, p)).ravel()
+        tol = 1e-12 * max(1.0, float(np.max(np.abs(x))))
+        for term, v in zip(self._terminals, g, strict=True):
+            if term.direction * v > tol:
+                raise StateError(
+                    f"{what} {np.asarray(x).tolist()} ({', '.join(self.state_names)}) of model "
+                    f"{self.name} is past its terminal condition {term.name} "
+                    f"({term.message}; its guard is {v:.6g})"
+                )
+
+    def _check_time_scales(self, p: np.ndarray) -> None:
+        for ts, value in zip(self._time_scales, self.time_scale_values(p).values(), strict=True):
+            if not value >= ts.minimum:
+                raise ParameterError(
+                    f"parameters too stiff for model {self.name}: "
+                    f"{self._time_scale_text(ts, value, p)}, below its minimum {ts.minimum:g} s"
+                    + (f": {ts.reason}" if ts.reason else "")
+                )
 
     def param_dict(self, p: Sequence[float]) -> dict[str, float]:
         """Parameter vector back to a name -> value mapping."""
@@ -529,7 +691,8 @@ class HybridSystem:
         (``x, p -> R_x, dg, xplus``: reset Jacobian, guard gradient, reset),
         ``function('chart_jacobian')`` (``x, p -> dq_dx``),
         ``function('lift_jacobian')`` (``q, p -> dx_dq, dx_dp``) and
-        ``function('symmetry_jacobian')`` (``x, p -> dxs_dx, xs``).
+        ``function('symmetry_jacobian')`` (``x, p -> dxs_dx, xs``);
+        ``function('time_scales', n)`` (``p -> tau``: the first ``n`` declared time scales).
         Stored in :attr:`cache` under ``(key, *args)``.
         """
         return self.cache.get((key, *args), lambda: self._build_function(key, *args))
@@ -598,6 +761,12 @@ class HybridSystem:
                 return ca.Function(key, [x, p], [ca.jacobian(sm, x), sm], ["x", "p"],
                                    ["dxs_dx", "xs"])
             return ca.Function("symmetry", [x, p], [sm], ["x", "p"], ["xs"])
+        if key == "terminal_guards":
+            g = ca.vertcat(*[t.guard for t in self._terminals])
+            return ca.Function("terminal_guards", [x, p], [g], ["x", "p"], ["g"])
+        if key == "time_scales":
+            ex = ca.vertcat(*[ts.expr for ts in self._time_scales[: args[0]]])
+            return ca.Function("time_scales", [p], [ex], ["p"], ["tau"])
         raise ModelError(f"unknown function kind {key!r}")
 
     def require_section(self) -> Section:

@@ -12,12 +12,17 @@ A guard that is zero without a rate in its direction (a touchdown guard after
 the liftoff, or a state lifted onto the section but leaving it) waits for its
 genuine crossing: the rounding zeros of the guard just after the start are no
 crossing.
-Physical outcomes are statuses, not exceptions.
+Physical outcomes are statuses, not exceptions, and so are the work bounds:
+a simulation stops with ``STEP_LIMIT`` when its budget of right-hand-side
+evaluations is used up (a stiff parameter set; the message names the model's
+fastest time scale and its parameters) and with ``WALL_TIME`` after
+``max_wall_time`` seconds, so no simulation runs unbounded.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
@@ -26,7 +31,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from edubot_opt.core.errors import ModelError, StateError
-from edubot_opt.core.options import check_choice, check_range
+from edubot_opt.core.validate import check_choice, check_count, check_range, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.fast import FastFunction
 
@@ -54,6 +59,15 @@ class SimOptions:
     guard_tol
         A guard with ``|g| <= guard_tol`` at the start of a segment and a rate in
         its direction fires at once (simultaneous events).
+    max_evaluations
+        Work bound: right-hand-side evaluations per simulation before stopping
+        with ``STEP_LIMIT``. DOP853 takes 12 per step; the EduBot preset needs
+        about 2.5e4 per second of motion, so the default (2e7) is some 40x the
+        400 half-strides of a settling run, and a stiff parameter set stops in
+        tens of seconds instead of running for hours.
+    max_wall_time
+        Work bound: wall-clock seconds before stopping with ``WALL_TIME``
+        (default: none; the evaluation budget is the deterministic bound).
     """
 
     rtol: float = 1e-10
@@ -65,6 +79,8 @@ class SimOptions:
     zeno_events: int = 12
     zeno_window: float = 1e-6
     guard_tol: float = 1e-11
+    max_evaluations: int = 20_000_000
+    max_wall_time: float = math.inf
 
     def __post_init__(self) -> None:
         o = "SimOptions"
@@ -77,6 +93,8 @@ class SimOptions:
         check_range(o, "zeno_events", self.zeno_events, 2, integer=True)
         check_range(o, "zeno_window", self.zeno_window, 0.0, lower_strict=True)
         check_range(o, "guard_tol", self.guard_tol, 0.0, 1e-3)
+        check_range(o, "max_evaluations", self.max_evaluations, 100, integer=True)
+        check_range(o, "max_wall_time", self.max_wall_time, 0.0, lower_strict=True)
 
 
 class SimStatus(str, Enum):
@@ -87,7 +105,11 @@ class SimStatus(str, Enum):
     TERMINAL = "terminal"  #: a terminal condition of the model (e.g. roll-over)
     ZENO = "zeno"  #: too many events in too little time
     MAX_EVENTS = "max_events"  #: the event budget ran out
-    FAILED = "failed"  #: the ODE solver failed
+    #: the budget of right-hand-side evaluations ran out (``max_evaluations``): the
+    #: integrator's steps shrank, the parameters make the model stiff
+    STEP_LIMIT = "step_limit"
+    WALL_TIME = "wall_time"  #: ``max_wall_time`` seconds passed
+    FAILED = "failed"  #: the ODE solver failed, or the flow became NaN or infinite
 
 
 @dataclass(frozen=True)
@@ -128,7 +150,8 @@ class SimulationResult:
         requested section crossings), ``TERMINAL`` (a terminal condition of the
         model, e.g. a fall: a physical outcome, computed faithfully) or, when no
         crossing count was requested, ``TIME_LIMIT``. ``ZENO``, ``MAX_EVENTS``,
-        ``FAILED`` and a time limit before the requested crossings are not.
+        ``STEP_LIMIT``, ``WALL_TIME``, ``FAILED`` and a time limit before the
+        requested crossings are not.
     status, message
         Why it stopped, in words.
     t, x, mode_index
@@ -144,6 +167,8 @@ class SimulationResult:
         Name of the terminal condition, if one stopped the run.
     section_crossings
         The requested number of section crossings (``None``: run to ``t_max``).
+    evaluations
+        Right-hand-side evaluations used (the work bound ``max_evaluations``).
     """
 
     system: HybridSystem
@@ -160,6 +185,7 @@ class SimulationResult:
     final_mode: str = ""
     state_names: tuple[str, ...] = field(default=())
     section_crossings: int | None = None
+    evaluations: int = 0
 
     @property
     def success(self) -> bool:
@@ -271,6 +297,14 @@ def _event_functions(
     return fns
 
 
+class _WorkBound(Exception):
+    """Raised from the right-hand side to stop ``solve_ivp`` (a work bound or a NaN flow)."""
+
+    def __init__(self, status: SimStatus, t: float, why: str) -> None:
+        super().__init__(why)
+        self.status, self.t, self.why = status, t, why
+
+
 class _Run:
     """State of one simulation between its steps.
 
@@ -306,6 +340,8 @@ class _Run:
         self.status: SimStatus | None = None
         self.message = ""
         self.terminal: str | None = None
+        self.evaluations = 0
+        self.deadline = time.monotonic() + opt.max_wall_time
 
     # ------------------------------------------------------------ recording
     def mode_id(self, m: str) -> int:
@@ -431,21 +467,38 @@ class _Run:
         waiting = frozenset(k for k in range(len(g0)) if abs(g0[k]) <= tol0) - masked
 
         rhs = c.rhs.unary()
+        budget = opt.max_evaluations
 
         def fun(tt, y, rhs=rhs):
-            return rhs(y).copy()
+            self.evaluations += 1
+            if self.evaluations > budget:
+                raise _WorkBound(SimStatus.STEP_LIMIT, tt, "")
+            # the clock is read every 4096 evaluations (a few ms): cheap, still prompt
+            if not self.evaluations & 4095 and time.monotonic() > self.deadline:
+                raise _WorkBound(SimStatus.WALL_TIME, tt, "")
+            out = rhs(y)
+            if not math.isfinite(out.sum()):
+                raise _WorkBound(SimStatus.FAILED, tt, f"the vector field is not finite at "
+                                 f"t = {tt:.6g} s, state {np.asarray(y).tolist()}")
+            return out.copy()
 
         try:
-            sol = solve_ivp(
-                fun,
-                (self.t, self.t0 + opt.t_max),
-                x,
-                method=opt.method,
-                rtol=opt.rtol,
-                atol=opt.atol,
-                max_step=opt.max_step,
-                events=_event_functions(c, self.t, masked, waiting, tol0),
-            )
+            # a diverging trial step overflows inside the solver: the NaN check above
+            # reports it once instead of NumPy warnings on every step
+            with np.errstate(all="ignore"):
+                sol = solve_ivp(
+                    fun,
+                    (self.t, self.t0 + opt.t_max),
+                    x,
+                    method=opt.method,
+                    rtol=opt.rtol,
+                    atol=opt.atol,
+                    max_step=opt.max_step,
+                    events=_event_functions(c, self.t, masked, waiting, tol0),
+                )
+        except _WorkBound as wb:
+            self.stop_on_bound(wb, m)
+            return
         except (ValueError, ArithmeticError) as exc:  # solver blew up numerically
             self.stop(SimStatus.FAILED, f"integration failed in mode {m}: {exc}")
             return
@@ -468,6 +521,26 @@ class _Run:
                       f"time limit t_max = {opt.t_max:g} s reached in mode {m}")
             return
         self.handle_event(c, sol)
+
+    def stop_on_bound(self, wb: _WorkBound, m: str) -> None:
+        """Stop at a work bound (or a non-finite flow) raised inside a segment of mode ``m``.
+
+        The trajectory keeps the segment's start (the last state the run vouches
+        for); the message says how far the integration got.
+        """
+        opt = self.opt
+        reached = (f"at t = {wb.t:.6g} s of t_max = {opt.t_max:g} s in mode {m}, "
+                   f"segment from t = {self.t:.6g} s")
+        if wb.status is SimStatus.STEP_LIMIT:
+            fast = self.system.fastest_time_scale(self.p)
+            self.stop(wb.status, f"step limit: max_evaluations = {opt.max_evaluations} "
+                      f"right-hand-side evaluations used up {reached}: the integrator's steps "
+                      f"shrank, the model is stiff here" + (f" ({fast})" if fast else ""))
+        elif wb.status is SimStatus.WALL_TIME:
+            self.stop(wb.status, f"wall-clock limit max_wall_time = {opt.max_wall_time:g} s "
+                      f"reached {reached}")
+        else:
+            self.stop(SimStatus.FAILED, f"integration failed in mode {m}: {wb.why}")
 
     def handle_event(self, c: _Compiled, sol) -> None:
         """Fire the earliest event of segment ``sol`` and the ones it makes hot."""
@@ -505,6 +578,7 @@ class _Run:
             final_mode=self.mode,
             state_names=self.system.state_names,
             section_crossings=self.section_crossings,
+            evaluations=self.evaluations,
         )
 
 
@@ -535,7 +609,8 @@ def simulate(
         it (e.g. a body at touchdown height moving up) is integrated to the
         guard's next genuine crossing.
     params
-        Parameter vector, or a mapping of names (validated, defaults fill the rest).
+        Parameter vector or mapping of every parameter's name (validated: see
+        :meth:`~edubot_opt.model.hybrid.HybridSystem.param_vector`).
     section_crossings
         Stop with ``COMPLETED`` after this many section crossings after ``t0``;
         ``None`` runs until ``t_max`` (status ``TIME_LIMIT``, which is then the
@@ -548,20 +623,26 @@ def simulate(
     Returns
     -------
     SimulationResult
+
+    Raises
+    ------
+    StateError
+        ``x0`` is not ``nx`` finite numbers, or it is already past a terminal
+        condition of the model (e.g. rolled over); ``section_crossings < 0``.
+    ParameterError, ModelError, OptionError
+        Invalid parameters, unknown mode, ``section_crossings`` not an integer.
     """
     opt = options or SimOptions()
-    p = system.param_vector(params) if isinstance(params, Mapping) else np.asarray(params, float)
-    if p.shape != (system.np,):
-        raise ModelError(f"expected {system.np} parameters, got shape {p.shape}")
-    x = np.asarray(x0, dtype=float).copy()
-    if x.shape != (system.nx,) or not np.all(np.isfinite(x)):
-        raise StateError(
-            f"initial state must be {system.nx} finite numbers {system.state_names}, got {x0!r}"
-        )
+    p = system.param_vector(params)
+    x = check_vector("simulate", "initial state", x0, system.nx, system.state_names)
     if mode not in system.modes:
         raise ModelError(f"unknown mode {mode!r}; modes are {list(system.modes)}")
-    if section_crossings is not None and section_crossings < 0:
-        raise StateError(f"section_crossings must be >= 0, got {section_crossings}")
+    if section_crossings is not None:
+        if isinstance(section_crossings, (int, np.integer)) and section_crossings < 0:
+            raise StateError(f"section_crossings must be >= 0, got {section_crossings}")
+        section_crossings = check_count("simulate", "section_crossings", section_crossings)
+    check_range("simulate", "t0", t0)
+    system.check_terminals(x, p, "simulate: the initial state")
     run = _Run(system, p, opt, float(t0), section_crossings, progress)
     run.start(x, mode)
     while run.status is None:
