@@ -31,6 +31,8 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from edubot_opt.core.errors import StateError
+from edubot_opt.core.validate import check_number
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
 from edubot_opt.model.presets import Preset, register_preset
 from edubot_opt.model.registry import register_model_factory
@@ -248,7 +250,9 @@ def edubot_model(
     )
     sysm.info.update(
         {"family": "edubot", "variant": variant, "small_angle": small_angle, "liftoff": liftoff,
-         "flight_mode": name("A", "air", "air")}
+         "flight_mode": name("A", "air", "air"),
+         "crossing_hint": "a touchdown needs the landing leg compressing: hd < 0 with no roll, "
+                          "-hd + w cos th thd > 0 on the landing side"}
     )
     return sysm
 
@@ -291,7 +295,7 @@ def static_equilibrium(params) -> np.ndarray:
     h0 = l0 - g * M / 4 * (1 / k1 + 1 / k2)
     s0 = g * M / (4 * w) * (1 / k1 - 1 / k2)
     if abs(s0) >= 1:
-        raise ValueError(f"no static equilibrium: sin th0 = {s0:.3g} is outside [-1, 1]")
+        raise StateError(f"no static equilibrium: sin th0 = {s0:.3g} is outside [-1, 1]")
     return np.array([h0, 0.0, math.asin(s0), 0.0])
 
 
@@ -302,19 +306,42 @@ def default_energy(params) -> float:
 
 
 def touchdown_state(system: HybridSystem, params, hd: float, th: float, thd: float) -> np.ndarray:
-    """Pre-touchdown state on the section ``l0 = h - w sin|th|`` from ``(hd, th, thd)``."""
-    pv = system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float)
-    return np.asarray(system.function("lift")([hd, th, thd], pv)).ravel()
+    """Pre-touchdown state on the section ``l0 = h - w sin|th|`` from ``(hd, th, thd)``.
+
+    Raises
+    ------
+    StateError
+        ``(hd, th, thd)`` not finite real numbers, ``|th| >= pi/2`` (rolled over)
+        or no touchdown: the landing leg must be compressing
+        (``-hd + w cos th thd > 0`` on the landing side; ``hd < 0`` without roll).
+    ParameterError
+        Invalid parameters.
+    """
+    pv = system.param_vector(params)
+    return system.section_state([hd, th, thd], pv, "touchdown_state", crossing=True)
 
 
 def hd_at_energy(system: HybridSystem, params, th: float, thd: float, energy: float) -> float:
-    """Touchdown ``hd < 0`` on the section with total energy ``energy`` (conservative model)."""
-    v = system.param_dict(system.param_vector(params))
-    x = touchdown_state(system, v, 0.0, th, thd)
+    """Touchdown ``hd < 0`` on the section with total energy ``energy`` (conservative model).
+
+    Raises
+    ------
+    OptionError
+        ``energy``, ``th`` or ``thd`` not a finite real number.
+    ValueError
+        ``energy`` below the potential energy at ``(th, thd)``.
+    """
+    energy = check_number("hd_at_energy", "energy", energy)
+    th = check_number("hd_at_energy", "th", th, -math.pi / 2, math.pi / 2, True, True)
+    thd = check_number("hd_at_energy", "thd", thd)
+    pv = system.param_vector(params)
+    v = system.param_dict(pv)
+    x = np.asarray(system.function("lift")([0.0, th, thd], pv)).ravel()
     pot = v["M"] * v["g"] * x[0] + v["J"] * thd**2 / 2
     kin = energy - pot
     if kin < 0:
-        raise ValueError(f"energy {energy:g} J is below the potential {pot:g} J at th = {th:g}")
+        raise StateError(f"hd_at_energy: energy = {energy:g} J is below the potential "
+                         f"{pot:g} J at th = {th:g}, thd = {thd:g}: no touchdown at that energy")
     return -math.sqrt(2 * kin / v["M"])
 
 
@@ -596,11 +623,12 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
     if system.info.get("family") != "edubot" or variant not in VARIANTS:
         raise GaitError(f"named gaits need a model built by edubot_model, got {system.name}")
     v = system.param_dict(
-        system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float)
+        system.param_vector(params)
     )
     first = GAIT_ENDS[gait][0]
     if variant == "conservative":
-        energy = default_energy(v) if energy is None else float(energy)
+        energy = default_energy(v) if energy is None else check_number("edubot_gait", "energy",
+                                                                       energy)
     elif energy is not None:
         raise GaitError(
             f"energy = {energy!r} is only for the conservative model: the damped model's "
@@ -804,7 +832,7 @@ def edubot_symmetric_hop(system: HybridSystem, params, energy: float | None = No
     if system.info.get("family") != "edubot" or variant not in VARIANTS:
         raise GaitError(f"the symmetric hop needs a model built by edubot_model, got {system.name}")
     v = system.param_dict(
-        system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float))
+        system.param_vector(params))
     pairs = [("k1", "k2")] + ([("B1", "B2")] if variant == "damped" else [])
     for a, b in pairs:
         if v[a] != v[b]:
@@ -815,7 +843,8 @@ def edubot_symmetric_hop(system: HybridSystem, params, energy: float | None = No
     word = SYMMETRIC_HOP_WORDS[variant]
     p = system.param_vector(v)
     if variant == "conservative":
-        energy = default_energy(v) if energy is None else float(energy)
+        energy = (default_energy(v) if energy is None
+                  else check_number("edubot_symmetric_hop", "energy", energy))
         q = [hd_at_energy(system, v, 0.0, 0.0, energy), 0.0, 0.0]
         return solve_coincident(system, p, word, q, energy=energy, **kw)
     if energy is not None:

@@ -589,6 +589,71 @@ class HybridSystem:
                     f"({term.message}; its guard is {v:.6g})"
                 )
 
+    def section_state(self, q: object, p: np.ndarray, owner: str = "lift",
+                      crossing: bool = False) -> np.ndarray:
+        """Validated pre-event state on the section from chart coordinates ``q``.
+
+        Parameters
+        ----------
+        q
+            Chart coordinates (:attr:`Section.chart_names`).
+        p
+            A validated parameter vector.
+        owner
+            The public entry point, for the messages.
+        crossing
+            Require a genuine crossing: a section guard on zero with a rate in its
+            direction (a touchdown state). Otherwise a state on the section but
+            leaving it (EduBot: a leg at touchdown height moving up) is accepted (a
+            simulation from it runs to the next genuine crossing); only a graze, a
+            section guard on zero with rate 0 and none crossing, is refused: its
+            first "crossing" is the rounding of the guard at the start.
+
+        Raises
+        ------
+        StateError
+            ``q`` is not ``len(chart_names)`` finite real numbers; the lifted state
+            is past a terminal condition (e.g. EduBot rolled over, ``|th| > pi/2``);
+            it grazes the section (EduBot ``q = 0``: a body at rest at touchdown
+            height); or, with ``crossing``, it does not cross the section (EduBot:
+            the landing leg must be compressing, ``hd < 0`` without roll).
+        """
+        sec = self.require_section()
+        qv = check_vector(owner, "section state q", q, len(sec.chart_names), sec.chart_names)
+        x = np.asarray(self.function("lift")(qv, p)).ravel()
+        if not np.all(np.isfinite(x)):
+            raise StateError(f"{owner}: q = {qv.tolist()} lifts to a non-finite state "
+                             f"{x.tolist()} of model {self.name}")
+        self.check_terminals(x, p, f"{owner}: q = {qv.tolist()} lifts to a state")
+        m = sec.pre_mode
+        trs = [t for t in self._transitions[m] if (m, t.name) in sec.transitions]
+        if not trs:
+            return x
+        g = np.asarray(self.function("guards", m)(x, p)).ravel()
+        r = np.asarray(self.function("guard_rates", m)(x, p)).ravel()
+        names = [t.name for t in self._transitions[m]]
+        scale = max(1.0, float(np.max(np.abs(x))))
+        on = [(t, r[names.index(t.name)]) for t in trs
+              if abs(g[names.index(t.name)]) <= 1e-9 * scale]
+        if any(t.direction * rate > 0 for t, rate in on):
+            return x
+        rates = "; ".join(f"{t.name} rate {rate:.3g}" for t, rate in on) or (
+            "no section guard on zero")
+        where = f"{owner}: q = {qv.tolist()} ({', '.join(sec.chart_names)}) of model {self.name}"
+        if crossing:
+            raise StateError(
+                f"{where} is not a crossing of the section: no section guard is on zero with a "
+                f"rate in its direction ({rates}), so the trajectory does not pass through the "
+                "section there" + (" (" + self.info["crossing_hint"] + ")"
+                                   if "crossing_hint" in self.info else "")
+            )
+        if on and all(abs(rate) <= 1e-12 * scale for _, rate in on):
+            raise StateError(
+                f"{where} grazes the section ({rates}): a state on the section with no rate "
+                "through it has no defined next crossing"
+            )
+        return x
+
     def _check_time_scales(self, p: np.ndarray) -> None:
         for ts, value in zip(self._time_scales, self.time_scale_values(p).values(), strict=True):
             if not value >= ts.minimum:

@@ -32,9 +32,9 @@ from scipy.integrate import solve_ivp
 
 from edubot_opt.core import signals
 from edubot_opt.core.cache import FunctionCache
-from edubot_opt.core.errors import ModelError
+from edubot_opt.core.errors import ModelError, OptionError
 from edubot_opt.core.jsonio import to_jsonable
-from edubot_opt.core.options import check_choice, check_range
+from edubot_opt.core.validate import check_choice, check_number, check_range, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
 from edubot_opt.sim.simulate import SimOptions, SimStatus, compiled, simulate
@@ -119,6 +119,11 @@ class SolveOptions:
         Largest accepted unfolding parameter of a fixed-energy BVP; it absorbs
         the integrator's energy drift, so it is of the order of the
         discretisation error, not of rounding.
+    max_wall_time
+        Work bound: IPOPT's wall-clock limit per solve (s). Gait solves take well
+        under a second and the largest period-n BVPs a few seconds; a solve still
+        iterating after a minute is lost (it ends as ``IPOPT_FAILED``, the message
+        naming the limit and the model's fastest time scale).
     """
 
     tol: float = 1e-12
@@ -130,6 +135,7 @@ class SolveOptions:
     dense_points: int = 400
     hessian: str = "auto"
     unfolding_tol: float = 1e-8
+    max_wall_time: float = 60.0
 
     def __post_init__(self) -> None:
         o = "SolveOptions"
@@ -142,6 +148,7 @@ class SolveOptions:
         check_range(o, "dense_points", self.dense_points, 2, 10**6, integer=True)
         check_range(o, "unfolding_tol", self.unfolding_tol, 0.0, 1.0)
         check_choice(o, "hessian", self.hessian, ("auto", "exact", "limited-memory"))
+        check_range(o, "max_wall_time", self.max_wall_time, 0.0, 1e6, lower_strict=True)
 
 
 @dataclass(frozen=True)
@@ -428,6 +435,7 @@ class GaitSolver:
                 "constr_viol_tol": self.options.tol,
                 "hessian_approximation": hess,
                 "max_iter": self.options.max_iter,
+                "max_wall_time": self.options.max_wall_time,
                 "mu_strategy": "adaptive",
                 "bound_relax_factor": 0.0,
             },
@@ -452,12 +460,15 @@ class GaitSolver:
         ``verify``: ``True`` (independent adaptive re-simulation), ``'fast'``
         (fine-grid check, see :func:`check_admissibility_fast`) or ``False``.
         """
-        sys = self.system
-        p = sys.param_vector(params) if isinstance(params, Mapping) else np.asarray(params, float)
+        p = self.system.param_vector(params)
+        if energy is not None:
+            energy = check_number("GaitSolver.solve", "energy", energy)
+        if verify not in (True, False, "fast"):
+            raise OptionError(f"GaitSolver.solve.verify = {verify!r} is invalid: must be True, "
+                              "False or 'fast'")
         P = self.bvp.nlp_params(p, energy)
-        guess = np.asarray(guess, float)
-        if guess.shape != (self.bvp.layout.size,):
-            raise ModelError(f"guess must have {self.bvp.layout.size} entries, got {guess.shape}")
+        guess = check_vector("GaitSolver.solve", "guess", guess, self.bvp.layout.size,
+                             error=ModelError)
         t0 = time.perf_counter()
         sol = self.solver(x0=guess, p=P, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
         signals.check()  # IPOPT may have swallowed a Ctrl-C
@@ -498,6 +509,10 @@ class GaitSolver:
             worst = int(np.argmax(np.abs(g))) if len(g) else 0
             msg = (f"IPOPT did not converge ({status}, {iters} iterations); largest violation "
                    f"{resid:.3g} in {bvp.g_labels[worst]}")
+            if status == "Maximum_WallTime_Exceeded":
+                fast = self.system.fastest_time_scale(p)
+                msg += (f"; stopped at the work bound SolveOptions.max_wall_time = "
+                        f"{opt.max_wall_time:g} s" + (f" ({fast})" if fast else ""))
             adm = Admissibility(False, "not checked: not converged", status=unchecked)
             verdict = GaitStatus.IPOPT_FAILED
         elif resid > opt.tol:

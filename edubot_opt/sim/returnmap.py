@@ -15,7 +15,8 @@ from enum import Enum
 
 import numpy as np
 
-from edubot_opt.core.errors import ModelError, NoReturnError
+from edubot_opt.core.errors import ModelError, NoReturnError, OptionError, StateError
+from edubot_opt.core.validate import check_count, check_number, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.simulate import SimOptions, SimStatus, SimulationResult, simulate
 
@@ -92,15 +93,17 @@ class ReturnMap:
     ) -> None:
         self.system = system
         self.section = system.require_section()
-        self.p = (
-            system.param_vector(params) if isinstance(params, Mapping)
-            else np.asarray(params, float)
-        )
+        self.p = system.param_vector(params)
+        if mirrored is not None and not isinstance(mirrored, (bool, np.bool_)):
+            raise OptionError(f"ReturnMap.mirrored = {mirrored!r} is invalid: must be True, "
+                              "False or None")
         if mirrored is None:
             mirrored = self.section.symmetry is not None
         if mirrored and self.section.symmetry is None:
             raise ModelError(f"model {system.name} has no section symmetry to mirror with")
-        self.mirrored = mirrored
+        if options is not None and not isinstance(options, SimOptions):
+            raise OptionError(f"ReturnMap.options = {options!r} is invalid: must be SimOptions")
+        self.mirrored = bool(mirrored)
         self.options = options or SimOptions(t_max=5.0)
         self._lift = system.function("lift")
         self._chart = system.function("chart")
@@ -111,16 +114,32 @@ class ReturnMap:
         return len(self.section.chart_names)
 
     def lift(self, q: Sequence[float]) -> np.ndarray:
-        """Pre-event state on the section from chart coordinates."""
-        return np.asarray(self._lift(np.asarray(q, float), self.p)).ravel()
+        """Pre-event state on the section from chart coordinates (a coordinate map: ``q``
+        must be ``dim`` finite numbers; whether it crosses the section is checked by
+        :meth:`evaluate`)."""
+        q = check_vector("ReturnMap.lift", "section state q", q, self.dim,
+                         self.section.chart_names)
+        return np.asarray(self._lift(q, self.p)).ravel()
 
     def chart(self, x: Sequence[float]) -> np.ndarray:
         """Chart coordinates of a state."""
-        return np.asarray(self._chart(np.asarray(x, float), self.p)).ravel()
+        x = check_vector("ReturnMap.chart", "state x", x, self.system.nx, self.system.state_names)
+        return np.asarray(self._chart(x, self.p)).ravel()
 
     def evaluate(self, q: Sequence[float], crossings: int = 1) -> ReturnResult:
-        """Follow the flow from ``q`` to the ``crossings``-th next section crossing."""
-        x0 = self.lift(q)
+        """Follow the flow from ``q`` to the ``crossings``-th next section crossing.
+
+        Raises
+        ------
+        StateError
+            ``q`` is not ``dim`` finite real numbers, lifts past a terminal
+            condition (EduBot rolled over, ``|th| > pi/2``) or is no crossing of
+            the section (see :meth:`~edubot_opt.model.hybrid.HybridSystem.section_state`).
+        OptionError
+            ``crossings`` is not an integer ``>= 1``.
+        """
+        crossings = check_count("ReturnMap.evaluate", "crossings", crossings, 1)
+        x0 = self.system.section_state(q, self.p, "ReturnMap.evaluate")
         sim = simulate(
             self.system, x0, self.section.pre_mode, self.p,
             section_crossings=crossings, options=self.options,
@@ -144,8 +163,15 @@ class ReturnMap:
         return r.q
 
     def jacobian_fd(self, q: Sequence[float], step: float = 1e-6) -> np.ndarray:
-        """Central finite-difference Jacobian of the map at ``q``."""
-        q = np.asarray(q, float)
+        """Central finite-difference Jacobian of the map at ``q``.
+
+        ``step`` is relative (``step * max(1, |q_i|)``); it must be in
+        ``(0, 0.1]``: a zero step divides by zero, a large one is no derivative.
+        """
+        step = check_number("ReturnMap.jacobian_fd", "step", step, 0.0, 0.1, lower_strict=True)
+        q = check_vector("ReturnMap.jacobian_fd", "section state q", q, self.dim,
+                         self.section.chart_names)
+        self.system.section_state(q, self.p, "ReturnMap.jacobian_fd")
         cols = []
         for i in range(self.dim):
             dq = np.zeros(self.dim)
@@ -154,10 +180,23 @@ class ReturnMap:
         return np.column_stack(cols)
 
     def iterate(self, q: Sequence[float], n: int) -> np.ndarray:
-        """``n`` successive images of ``q`` (rows), ``q`` included; stops early on no return."""
-        out = [np.asarray(q, float)]
+        """``n`` successive images of ``q`` (rows), ``q`` included; stops early on no return.
+
+        ``n`` must be an integer ``>= 0``; a state the map reaches that is no
+        longer a crossing of the section also ends the iteration.
+        """
+        n = check_count("ReturnMap.iterate", "n", n, 0)
+        out = [check_vector("ReturnMap.iterate", "section state q", q, self.dim,
+                            self.section.chart_names)]
+        if n:
+            self.system.section_state(out[0], self.p, "ReturnMap.iterate")
         for _ in range(n):
-            r = self.evaluate(out[-1])
+            try:
+                r = self.evaluate(out[-1])
+            except StateError:
+                if len(out) == 1:
+                    raise
+                break  # an image that no longer crosses the section (e.g. a graze)
             if not r.success:
                 break
             out.append(r.q)
