@@ -79,6 +79,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from edubot_opt.core.errors import OptionError
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
 from edubot_opt.model.presets import Preset, register_preset
 
@@ -152,7 +153,7 @@ def bouncing_ball_model() -> HybridSystem:
 
 def _values(params: Mapping[str, float]) -> tuple[float, float, float, float]:
     m = bouncing_ball_model()
-    v = m.param_dict(m.param_vector(params))
+    v = m.param_dict(m.param_vector(params, defaults=True))
     return v["g"], v["A"], v["omega"], v["e"]
 
 
@@ -184,8 +185,8 @@ def period_one_orbit(params: Mapping[str, float], branch: int = +1) -> np.ndarra
     ValueError
         Below the fold (``A < A_f``), where no period-one orbit exists.
     """
-    if branch not in (1, -1):
-        raise ValueError(f"branch must be +1 or -1, got {branch!r}")
+    if isinstance(branch, bool) or branch not in (1, -1):
+        raise OptionError(f"period_one_orbit: branch must be +1 or -1, got {branch!r}")
     g, A, omega, _ = _values(params)
     c = fold_amplitude(params) / A if A > 0 else math.inf
     if c > 1:

@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from edubot_opt.core.errors import StateError
+from edubot_opt.core.errors import ModelError, ParameterError, StateError
 from edubot_opt.core.validate import check_number
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
 from edubot_opt.model.presets import Preset, register_preset
@@ -124,9 +124,13 @@ def edubot_model(
     HybridSystem
     """
     if variant not in VARIANTS:
-        raise ValueError(f"variant = {variant!r} is invalid; valid: {VARIANTS}")
+        raise ModelError(f"edubot_model: variant = {variant!r} is invalid; valid: {VARIANTS}")
     if liftoff not in LIFTOFF_RULES:
-        raise ValueError(f"liftoff = {liftoff!r} is invalid; valid: {LIFTOFF_RULES}")
+        raise ModelError(f"edubot_model: liftoff = {liftoff!r} is invalid; valid: "
+                         f"{LIFTOFF_RULES}")
+    if not isinstance(small_angle, (bool, np.bool_)):
+        raise ModelError(f"edubot_model: small_angle = {small_angle!r} is invalid: must be "
+                         "True or False")
     damped = variant == "damped"
     sa = "small-angle" if small_angle else "nonlinear"
     sysm = HybridSystem(
@@ -290,8 +294,7 @@ from . import edubot_presets  # noqa: E402, F401
 # --------------------------------------------------------------------- helpers
 def static_equilibrium(params) -> np.ndarray:
     """Static rest state of eq. 8 (both legs down, in assignment A)."""
-    v = dict(params)
-    M, g, w, l0, k1, k2 = (v[n] for n in ("M", "g", "w", "l0", "k1", "k2"))
+    M, g, w, l0, k1, k2 = _values(params, "static_equilibrium", ("M", "g", "w", "l0", "k1", "k2"))
     h0 = l0 - g * M / 4 * (1 / k1 + 1 / k2)
     s0 = g * M / (4 * w) * (1 / k1 - 1 / k2)
     if abs(s0) >= 1:
@@ -301,8 +304,21 @@ def static_equilibrium(params) -> np.ndarray:
 
 def default_energy(params) -> float:
     """``E0 = M g l0 + M 0.59^2 / 2`` of docs/model.md (level touchdown at 0.59 m/s)."""
-    v = dict(params)
-    return v["M"] * v["g"] * v["l0"] + v["M"] * 0.59**2 / 2
+    M, g, l0 = _values(params, "default_energy", ("M", "g", "l0"))
+    return M * g * l0 + M * 0.59**2 / 2
+
+
+def _values(params, owner: str, names: tuple[str, ...]) -> list[float]:
+    """The named EduBot parameters of a mapping, each a finite number > 0."""
+    if not isinstance(params, dict) and not hasattr(params, "keys"):
+        raise ParameterError(f"{owner}: params = {params!r} is invalid: give a mapping of the "
+                             f"parameters {', '.join(names)}")
+    missing = [n for n in names if n not in params]
+    if missing:
+        raise ParameterError(f"{owner}: missing parameter{'s' if len(missing) > 1 else ''} "
+                             f"{', '.join(missing)} (needs {', '.join(names)})")
+    return [check_number(owner, n, params[n], 0.0, lower_strict=True, error=ParameterError)
+            for n in names]
 
 
 def touchdown_state(system: HybridSystem, params, hd: float, th: float, thd: float) -> np.ndarray:

@@ -105,7 +105,7 @@ def rimless_wheel_model() -> HybridSystem:
 
 
 def _values(params: Mapping[str, float]) -> tuple[float, float, float]:
-    v = rimless_wheel_model().param_dict(rimless_wheel_model().param_vector(params))
+    v = rimless_wheel_model().param_dict(rimless_wheel_model().param_vector(params, defaults=True))
     return v["g"] / v["l"], v["alpha"], v["gamma"]
 
 

@@ -47,6 +47,8 @@ import math
 import casadi as ca
 import numpy as np
 
+from edubot_opt.core.errors import StateError
+from edubot_opt.core.validate import check_number
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
 from edubot_opt.model.presets import Preset, register_preset
 from edubot_opt.model.registry import register_model_factory
@@ -129,6 +131,9 @@ def post_impact(th: float, thd: float) -> np.ndarray:
     numpy.ndarray
         ``(th+, thd+, ph+, phd+)``.
     """
+    th = check_number("post_impact", "th", th, -math.pi / 2, math.pi / 2, True, True,
+                      error=StateError)
+    thd = check_number("post_impact", "thd", thd, error=StateError)
     c = math.cos(2 * th)
     return np.array([-th, c * thd, -2 * th, c * (1 - c) * thd])
 
@@ -149,6 +154,9 @@ def pre_impact_chart(th_plus: float, thd_plus: float) -> np.ndarray:
     numpy.ndarray
         The section chart point ``(th-, thd-)``.
     """
+    th_plus = check_number("pre_impact_chart", "th_plus", th_plus, -math.pi / 4, math.pi / 4,
+                           True, True, error=StateError)
+    thd_plus = check_number("pre_impact_chart", "thd_plus", thd_plus, error=StateError)
     return np.array([-th_plus, thd_plus / math.cos(2 * th_plus)])
 
 

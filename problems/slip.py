@@ -143,7 +143,7 @@ def _build(section: str) -> HybridSystem:
 
 def _values(params: Mapping[str, float]) -> dict[str, float]:
     m = slip_model()
-    return m.param_dict(m.param_vector(params))
+    return m.param_dict(m.param_vector(params, defaults=True))
 
 
 def apex_energy(params: Mapping[str, float], y: float, xd: float) -> float:

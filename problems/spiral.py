@@ -18,6 +18,7 @@ import math
 
 import casadi as ca
 
+from edubot_opt.core.validate import check_number
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar
 from edubot_opt.model.registry import register_model_factory
 
@@ -80,6 +81,8 @@ def spiral_multiplier(sigma: float, omega: float) -> float:
     -------
     float
     """
+    sigma = check_number("spiral_multiplier", "sigma", sigma)
+    omega = check_number("spiral_multiplier", "omega", omega, 0.0, lower_strict=True)
     return math.exp(2 * math.pi * sigma / omega)
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from edubot_opt.core.errors import ModelError, NoReturnError
+from edubot_opt.core.validate import check_count, check_number, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.solve import (
     Admissibility,
@@ -52,9 +53,7 @@ class GaitGuess:
 
 
 def _pvec(system: HybridSystem, params) -> np.ndarray:
-    if isinstance(params, Mapping):
-        return system.param_vector(params)
-    return np.asarray(params, float)
+    return system.param_vector(params)
 
 
 def discover(
@@ -75,8 +74,8 @@ def discover(
     # a guess needs the event sequence and a rough orbit, not 12 digits
     P = ReturnMap(system, _pvec(system, params), mirrored=mirrored,
                   options=options or SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0))
-    q = np.asarray(q, float)
-    for _ in range(settle):
+    q = check_vector("discover", "section state q", q, P.dim, P.section.chart_names)
+    for _ in range(check_count("discover", "settle", settle)):
         q = P(q)
     r = P.evaluate(q)
     if not r.success:
@@ -204,7 +203,11 @@ def solve_gait(
         If a given ``sequence`` is impossible or ``solver`` was built for another.
     """
     p = _pvec(system, params)
-    q = np.asarray(q, float)
+    q = check_vector("solve_gait", "section state q", q, len(system.require_section().chart_names),
+                     system.require_section().chart_names)
+    settle = check_count("solve_gait", "settle", settle)
+    if energy is not None:
+        energy = check_number("solve_gait", "energy", energy)
     seed = q.copy()
     where = f"seed q = {seed.tolist()} of {system.name}"
     no_return = ""  # why the simulation from the seed does not return, if it does not

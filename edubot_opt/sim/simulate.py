@@ -62,9 +62,10 @@ class SimOptions:
     max_evaluations
         Work bound: right-hand-side evaluations per simulation before stopping
         with ``STEP_LIMIT``. DOP853 takes 12 per step; the EduBot preset needs
-        about 2.5e4 per second of motion, so the default (2e7) is some 40x the
-        400 half-strides of a settling run, and a stiff parameter set stops in
-        tens of seconds instead of running for hours.
+        about 2.5e3 per second of motion at ``rtol = 1e-10`` (2.2e5 for the 400
+        half-strides of a settling run), a ``max_step = 2e-4`` run 6e4, so the
+        default 5e6 is some 20x the longest runs of the package and ends a stiff
+        parameter set in about a minute instead of hours.
     max_wall_time
         Work bound: wall-clock seconds before stopping with ``WALL_TIME``
         (default: none; the evaluation budget is the deterministic bound).
@@ -79,7 +80,7 @@ class SimOptions:
     zeno_events: int = 12
     zeno_window: float = 1e-6
     guard_tol: float = 1e-11
-    max_evaluations: int = 20_000_000
+    max_evaluations: int = 5_000_000
     max_wall_time: float = math.inf
 
     def __post_init__(self) -> None:
@@ -470,9 +471,9 @@ class _Run:
         budget = opt.max_evaluations
 
         def fun(tt, y, rhs=rhs):
-            self.evaluations += 1
-            if self.evaluations > budget:
+            if self.evaluations >= budget:
                 raise _WorkBound(SimStatus.STEP_LIMIT, tt, "")
+            self.evaluations += 1
             # the clock is read every 4096 evaluations (a few ms): cheap, still prompt
             if not self.evaluations & 4095 and time.monotonic() > self.deadline:
                 raise _WorkBound(SimStatus.WALL_TIME, tt, "")
