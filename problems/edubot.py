@@ -255,6 +255,7 @@ def edubot_model(
     sysm.info.update(
         {"family": "edubot", "variant": variant, "small_angle": small_angle, "liftoff": liftoff,
          "flight_mode": name("A", "air", "air"),
+         "crossing_name": "touchdown",
          "crossing_hint": "a touchdown needs the landing leg compressing: hd < 0 with no roll, "
                           "-hd + w cos th thd > 0 on the landing side"}
     )

@@ -43,10 +43,10 @@ INPUTS = ("u1", "u2")
 _INPUT_PARAMETERS = (
     Parameter("u1", 1.0, "", lower=0.0, lower_strict=True,
               description="stiffness factor of the k1 spring for the current half-stride "
-              "(control input)"),
+              "(control input)", optional=True),
     Parameter("u2", 1.0, "", lower=0.0, lower_strict=True,
               description="stiffness factor of the k2 spring for the current half-stride "
-              "(control input)"),
+              "(control input)", optional=True),
 )
 
 

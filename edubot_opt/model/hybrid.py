@@ -66,6 +66,10 @@ class Parameter:
         Bounds of the valid range.
     lower_strict, upper_strict
         Whether the bound itself is excluded (``> lower`` rather than ``>= lower``).
+    optional
+        A parameter mapping may omit it (its default is used): for inputs with a
+        neutral default, such as a stiffness factor 1. Any other parameter must
+        be given (see :meth:`HybridSystem.param_vector`).
     """
 
     name: str
@@ -76,6 +80,7 @@ class Parameter:
     lower_strict: bool = False
     upper_strict: bool = False
     description: str = ""
+    optional: bool = False
 
     def range_text(self) -> str:
         """Human-readable valid range, e.g. ``'> 0'`` or ``'>= 1'``."""
@@ -507,7 +512,8 @@ class HybridSystem:
             Also refuse the :attr:`ignored_parameters` of sibling variants.
         defaults
             Fill names missing from a mapping with their defaults (otherwise a
-            missing name is an error: a typo must not silently become a default).
+            missing name is an error, except an ``optional`` parameter's: a typo
+            must not silently become a default).
 
         Raises
         ------
@@ -528,7 +534,7 @@ class HybridSystem:
                         f"unknown parameter {k!r}{hint} for model {self.name}; valid names: "
                         f"{', '.join(names)}"
                     )
-            missing = [n for n in names if n not in values]
+            missing = [q.name for q in self.parameters if q.name not in values and not q.optional]
             given = [q.validate(values[q.name]) for q in self.parameters if q.name in values]
             if missing and not defaults:
                 raise ParameterError(
@@ -603,20 +609,19 @@ class HybridSystem:
             The public entry point, for the messages.
         crossing
             Require a genuine crossing: a section guard on zero with a rate in its
-            direction (a touchdown state). Otherwise a state on the section but
-            leaving it (EduBot: a leg at touchdown height moving up) is accepted (a
-            simulation from it runs to the next genuine crossing); only a graze, a
-            section guard on zero with rate 0 and none crossing, is refused: its
-            first "crossing" is the rounding of the guard at the start.
+            direction (a touchdown state). Otherwise any state on the section is
+            accepted: a simulation from a state leaving it (EduBot: a leg at
+            touchdown height moving up) runs to its next genuine crossing, and a
+            graze (rate 0, e.g. EduBot ``q = 0``, a body at rest at touchdown
+            height that gravity pulls in) crosses at the start.
 
         Raises
         ------
         StateError
             ``q`` is not ``len(chart_names)`` finite real numbers; the lifted state
             is past a terminal condition (e.g. EduBot rolled over, ``|th| > pi/2``);
-            it grazes the section (EduBot ``q = 0``: a body at rest at touchdown
-            height); or, with ``crossing``, it does not cross the section (EduBot:
-            the landing leg must be compressing, ``hd < 0`` without roll).
+            or, with ``crossing``, it does not cross the section (EduBot: the
+            landing leg must be compressing, ``hd < 0`` without roll).
         """
         sec = self.require_section()
         qv = check_vector(owner, "section state q", q, len(sec.chart_names), sec.chart_names)
@@ -627,7 +632,7 @@ class HybridSystem:
         self.check_terminals(x, p, f"{owner}: q = {qv.tolist()} lifts to a state")
         m = sec.pre_mode
         trs = [t for t in self._transitions[m] if (m, t.name) in sec.transitions]
-        if not trs:
+        if not crossing or not trs:
             return x
         g = np.asarray(self.function("guards", m)(x, p)).ravel()
         r = np.asarray(self.function("guard_rates", m)(x, p)).ravel()
@@ -639,20 +644,12 @@ class HybridSystem:
             return x
         rates = "; ".join(f"{t.name} rate {rate:.3g}" for t, rate in on) or (
             "no section guard on zero")
-        where = f"{owner}: q = {qv.tolist()} ({', '.join(sec.chart_names)}) of model {self.name}"
-        if crossing:
-            raise StateError(
-                f"{where} is not a crossing of the section: no section guard is on zero with a "
-                f"rate in its direction ({rates}), so the trajectory does not pass through the "
-                "section there" + (" (" + self.info["crossing_hint"] + ")"
-                                   if "crossing_hint" in self.info else "")
-            )
-        if on and all(abs(rate) <= 1e-12 * scale for _, rate in on):
-            raise StateError(
-                f"{where} grazes the section ({rates}): a state on the section with no rate "
-                "through it has no defined next crossing"
-            )
-        return x
+        what = self.info.get("crossing_name", "crossing of the section")
+        raise StateError(
+            f"{owner}: q = {qv.tolist()} ({', '.join(sec.chart_names)}) of model {self.name} is "
+            f"not a {what}: no section guard is on zero with a rate in its direction ({rates})"
+            + (f"; {self.info['crossing_hint']}" if "crossing_hint" in self.info else "")
+        )
 
     def _check_time_scales(self, p: np.ndarray) -> None:
         for ts, value in zip(self._time_scales, self.time_scale_values(p).values(), strict=True):

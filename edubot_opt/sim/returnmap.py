@@ -15,7 +15,7 @@ from enum import Enum
 
 import numpy as np
 
-from edubot_opt.core.errors import ModelError, NoReturnError, OptionError, StateError
+from edubot_opt.core.errors import ModelError, NoReturnError, OptionError
 from edubot_opt.core.validate import check_count, check_number, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.simulate import SimOptions, SimStatus, SimulationResult, simulate
@@ -132,9 +132,9 @@ class ReturnMap:
         Raises
         ------
         StateError
-            ``q`` is not ``dim`` finite real numbers, lifts past a terminal
-            condition (EduBot rolled over, ``|th| > pi/2``) or is no crossing of
-            the section (see :meth:`~edubot_opt.model.hybrid.HybridSystem.section_state`).
+            ``q`` is not ``dim`` finite real numbers or lifts past a terminal
+            condition (EduBot rolled over, ``|th| > pi/2``; see
+            :meth:`~edubot_opt.model.hybrid.HybridSystem.section_state`).
         OptionError
             ``crossings`` is not an integer ``>= 1``.
         """
@@ -182,8 +182,7 @@ class ReturnMap:
     def iterate(self, q: Sequence[float], n: int) -> np.ndarray:
         """``n`` successive images of ``q`` (rows), ``q`` included; stops early on no return.
 
-        ``n`` must be an integer ``>= 0``; a state the map reaches that is no
-        longer a crossing of the section also ends the iteration.
+        ``n`` must be an integer ``>= 0``; ``q`` is checked as in :meth:`evaluate`.
         """
         n = check_count("ReturnMap.iterate", "n", n, 0)
         out = [check_vector("ReturnMap.iterate", "section state q", q, self.dim,
@@ -191,12 +190,7 @@ class ReturnMap:
         if n:
             self.system.section_state(out[0], self.p, "ReturnMap.iterate")
         for _ in range(n):
-            try:
-                r = self.evaluate(out[-1])
-            except StateError:
-                if len(out) == 1:
-                    raise
-                break  # an image that no longer crosses the section (e.g. a graze)
+            r = self.evaluate(out[-1])
             if not r.success:
                 break
             out.append(r.q)

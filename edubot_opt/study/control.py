@@ -132,7 +132,7 @@ def with_parameter_factors(
         system.parameter(pname)  # raises ParameterError for an unknown name
         if isinstance(fac, str):
             fac = Parameter(fac, 1.0, "", lower=0.0, lower_strict=True,
-                            description=f"factor on {pname} (input)")
+                            description=f"factor on {pname} (input)", optional=True)
         if not isinstance(fac, Parameter):
             raise ParameterError(f"factor for {pname} must be a Parameter or a name, got {fac!r}")
         if fac.name in system.parameter_names or fac.name in system.state_names:
@@ -140,7 +140,8 @@ def with_parameter_factors(
                                  f"model {system.name}")
         new_params.append(fac)
     new = HybridSystem(name or f"{system.name}-inputs", system.states,
-                       (*system.parameters, *new_params), system.description)
+                       (*system.parameters, *new_params), system.description,
+                       system.ignored_parameters)
     pexpr = [new.p[i] for i in range(system.np)]
     for k, (pname, _) in enumerate(factors.items()):
         i = system.parameter_names.index(pname)
@@ -161,6 +162,8 @@ def with_parameter_factors(
                                None if tr.reset is None else sub(tr.reset), dict(tr.info))
     for term in system.terminals:
         new.add_terminal(term.name, sub(term.guard), term.direction, term.message)
+    for ts in system.time_scales:  # of the factored parameters (e.g. u1 k1)
+        new.add_time_scale(ts.name, sub(ts.expr), ts.minimum, ts.reason)
     sec = system.section
     if sec is not None:
         old_q = ca.vertcat(sec.q, system.p)
