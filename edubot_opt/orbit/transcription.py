@@ -445,9 +445,11 @@ class ShootingBVP:
         nx = system.nx
         if nodes is None:
             nodes = [opt.nodes_per_segment] * sch.n_segments
-        if len(nodes) != sch.n_segments or min(nodes) < 1:
-            raise ModelError(f"nodes must give >= 1 interval for each of the {sch.n_segments} "
-                             f"segments, got {tuple(nodes)}")
+        if isinstance(nodes, (str, bytes)) or len(nodes) != sch.n_segments or not all(
+                isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1
+                for k in nodes):
+            raise ModelError(f"nodes must give an integer >= 1 of intervals for each of the "
+                             f"{sch.n_segments} segments, got {tuple(nodes)}")
         self.layout = L = _Layout(nx, nodes, energy is not None)
         self.n_params = system.np + (1 if energy else 0)
 

@@ -84,7 +84,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from edubot_opt.core.errors import ModelError, OptionError
+from edubot_opt.core.errors import ModelError, OptionError, StateError
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.tableau import rk_step
@@ -257,12 +257,7 @@ class BatchReturnMap:
         check_range(o, "threads", threads, 1, 1024, integer=True)
         self.system = system
         self.section = system.require_section()
-        self.p = (
-            system.param_vector(params) if isinstance(params, Mapping)
-            else np.asarray(params, float)
-        )
-        if self.p.shape != (system.np,):
-            raise ModelError(f"expected {system.np} parameters, got shape {self.p.shape}")
+        self.p = system.param_vector(params)
         if mirrored is None:
             mirrored = self.section.symmetry is not None
         if mirrored and self.section.symmetry is None:
@@ -559,10 +554,19 @@ class BatchReturnMap:
         -------
         BatchResult
         """
-        Q = np.atleast_2d(np.asarray(Q, float))
-        if Q.ndim != 2 or Q.shape[1] != self.dim:
+        raw = np.atleast_2d(np.asarray(Q))
+        if raw.ndim != 2 or raw.shape[1] != self.dim:
             raise ModelError(f"expected an (n, {self.dim}) array of chart coordinates "
-                             f"{self.section.chart_names}, got shape {Q.shape}")
+                             f"{self.section.chart_names}, got shape {raw.shape}")
+        if raw.dtype.kind not in "iuf":
+            raise StateError(f"BatchReturnMap.evaluate: Q must hold real numbers "
+                             f"{self.section.chart_names}, got dtype {raw.dtype}")
+        Q = raw.astype(float)
+        bad = ~np.all(np.isfinite(Q), axis=1)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise StateError(f"BatchReturnMap.evaluate: row {i} of Q, {Q[i].tolist()}, is not "
+                             f"finite ({int(bad.sum())} such rows)")
         n = Q.shape[0]
         if n == 0:
             e = np.zeros(0)

@@ -30,8 +30,14 @@ from enum import Enum
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from edubot_opt.core.errors import ModelError, StateError
-from edubot_opt.core.validate import check_choice, check_count, check_range, check_vector
+from edubot_opt.core.errors import ModelError, OptionError, StateError
+from edubot_opt.core.validate import (
+    check_choice,
+    check_count,
+    check_number,
+    check_range,
+    check_vector,
+)
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.fast import FastFunction
 
@@ -642,7 +648,10 @@ def simulate(
         if isinstance(section_crossings, (int, np.integer)) and section_crossings < 0:
             raise StateError(f"section_crossings must be >= 0, got {section_crossings}")
         section_crossings = check_count("simulate", "section_crossings", section_crossings)
-    check_range("simulate", "t0", t0)
+    check_number("simulate", "t0", t0)
+    if progress is not None and not callable(progress):
+        raise OptionError(f"simulate.progress = {progress!r} is invalid: must be a callable "
+                          "taking the number of crossings, or None")
     system.check_terminals(x, p, "simulate: the initial state")
     run = _Run(system, p, opt, float(t0), section_crossings, progress)
     run.start(x, mode)
