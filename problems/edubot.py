@@ -45,13 +45,15 @@ _POS = {"lower": 0.0, "lower_strict": True}
 
 #: smallest admissible time scale of the EduBot dynamics (s). The simulator's DOP853
 #: and the BVP's fixed RK steps need tens of steps per time scale, over horizons of
-#: 5-25 s (a return map's ``t_max``, ``simulate``'s ``5 + N``): at 1e-3 s that is about
-#: 1e6 steps, a few seconds; at 1e-4 s the standing robot's roll alone took 90 s for 8 s
-#: of motion, and a BVP segment of ~0.1 s would need more shooting intervals than step
-#: control allows (64 x 12 steps). The bound still admits any leg spring: at the
-#: default mass it is k <= M / (1e-3 s)^2 = 3.3e6 N/m, a leg compressing 10 um under the
-#: robot's weight (a rigid rod, not a spring), and a roll inertia down to 1/400 of the
-#: uniform rod's M w^2 / 3 at the paper's k2 (a radius of gyration of 2 mm for legs 8 cm apart).
+#: 5-25 s (a return map's ``t_max``, ``simulate``'s ``5 + N``): at 1e-3 s a run takes a
+#: few seconds (measured: 8 s of a standing robot with a roll time scale of 1e-3 s in
+#: 1.6 s), at 1e-4 s it took 93 s, and a BVP segment of ~0.1 s would need more shooting
+#: intervals than step control allows (64 x 12 steps). The bound still admits any leg
+#: spring: with the preset's J = M w^2 / 3 the roll scale binds first, at
+#: gamma k <= J / (w^2 (1e-3 s)^2) = 1.1e6 N/m, a leg compressing 15 um under the robot's
+#: weight (a rigid rod, not a spring); at the preset's springs the roll inertia may go
+#: down to gamma k2 w^2 (1e-3 s)^2 = 1.9e-5 kg m^2, 1/370 of the uniform rod's (a radius
+#: of gyration of 2.4 mm for legs 16 cm apart).
 MIN_TIME_SCALE = 1e-3
 
 
@@ -234,7 +236,11 @@ def edubot_model(
                     f"LO{leg}", src, target("air"), guard, -1, info={**info, "kind": "liftoff"}
                 )
 
-    sysm.add_terminal("roll_over", c if not small_angle else ca.cos(th), -1,
+    # (pi/2)^2 - th^2, not cos th: the same zeros inside a revolution, but a sign change
+    # however far a step goes. A fast flight roll (26 rad/s at k1 = 6e5 N/m) is one DOP853
+    # step from th = 0.4 to -6.25, where cos th is positive again: the roll-over was
+    # missed and the next touchdown reported as a return of a robot upside down.
+    sysm.add_terminal("roll_over", (math.pi / 2) ** 2 - th**2, -1,
                       "rolled over (|th| reached pi/2)")
     sysm.add_terminal("body_ground", h, -1, "the body hit the ground (h reached 0)")
 

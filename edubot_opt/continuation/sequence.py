@@ -32,7 +32,7 @@ import scipy.optimize
 from edubot_opt.continuation.branch import Branch, BranchPoint, ContinuationOptions, SpecialPoint
 from edubot_opt.continuation.locate import secant_locate
 from edubot_opt.continuation.step import State, eval_at, make_point, solution_at
-from edubot_opt.core.errors import ModelError, NoReturnError
+from edubot_opt.core.errors import ModelError, NoReturnError, StateError
 from edubot_opt.orbit.gaits import GaitGuess, discover, forced_guess
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver, segment_margins
 from edubot_opt.orbit.transcription import (
@@ -410,7 +410,10 @@ def simulator_evidence(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...
         return out
 
     def F(x):
-        r = rm.evaluate(x)
+        try:
+            r = rm.evaluate(x)
+        except StateError:  # a trial point past a terminal condition (rolled over)
+            return np.full(len(x), 1e3)
         return (r.q - x) if r.success else np.full(len(x), 1e3)
 
     try:
