@@ -3,7 +3,8 @@
 Every user mistake raises a subclass of :class:`ValueError` whose message names
 the offending input, its value and what would have been valid. Physical
 outcomes of a simulation (roll-over, Zeno, no touchdown) are *not* exceptions:
-they are reported through a status on the result object.
+they are reported through a status on the result object, and so are the work
+bounds (a simulation's evaluation budget or wall time, IPOPT's wall time).
 """
 
 
@@ -12,7 +13,8 @@ class EdubotOptError(ValueError):
 
 
 class ParameterError(EdubotOptError):
-    """A model parameter is unknown, not finite or outside its valid range."""
+    """A model parameter is unknown, missing, not a finite real number, outside its valid
+    range, or the parameter set makes a declared time scale of the model too fast."""
 
 
 class ModelError(EdubotOptError):
@@ -20,11 +22,13 @@ class ModelError(EdubotOptError):
 
 
 class StateError(EdubotOptError):
-    """An initial state is malformed or not admissible for the requested use."""
+    """A state is malformed (shape, complex, not finite) or not admissible for the requested
+    use (past a terminal condition such as a roll-over, no crossing of the section)."""
 
 
 class OptionError(EdubotOptError):
-    """An options dataclass received a value outside its valid range."""
+    """An options dataclass, or a function's count, step or other numeric argument,
+    received a value outside its valid range."""
 
 
 class NoReturnError(EdubotOptError):
