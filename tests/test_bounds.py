@@ -133,3 +133,18 @@ def test_ipopt_wall_time_is_a_failed_gait_with_the_bound_named():
     assert "SolveOptions.max_wall_time = 1e-06 s" in sol.message
     assert "time scale is" in sol.message  # the model's fastest, with its parameters
     assert sol.solver.ipopt_options["ipopt"]["max_wall_time"] == 1e-6
+
+
+def test_bounded_rhs_of_the_direct_integrations():
+    # forced guesses and segment re-simulations integrate with solve_ivp directly
+    from scipy.integrate import solve_ivp
+
+    from edubot_opt.sim.simulate import WorkBoundError, bounded_rhs
+
+    fun = bounded_rhs(lambda y: -1e6 * y, "stiff decay", budget=500)
+    with pytest.raises(WorkBoundError, match="stiff decay: step limit of 500"):
+        solve_ivp(fun, (0.0, 10.0), [1.0], method="DOP853", rtol=1e-10, atol=1e-12)
+    fun = bounded_rhs(lambda y: np.log(y), "log")
+    with pytest.raises(WorkBoundError, match="log: the vector field is not finite"):
+        with np.errstate(all="ignore"):
+            solve_ivp(fun, (0.0, 1.0), [-1.0])

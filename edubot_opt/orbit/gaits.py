@@ -38,7 +38,13 @@ from edubot_opt.orbit.transcription import (
     guess_from_simulation,
 )
 from edubot_opt.sim.returnmap import ReturnMap
-from edubot_opt.sim.simulate import SimOptions, SimulationResult, compiled
+from edubot_opt.sim.simulate import (
+    SimOptions,
+    SimulationResult,
+    WorkBoundError,
+    bounded_rhs,
+    compiled,
+)
 
 __all__ = ["GaitGuess", "discover", "forced_guess", "solve_gait"]
 
@@ -121,8 +127,13 @@ def forced_guess(
             return side * d * max(abs(g), 1e-300) if on_zero and t == 0.0 else g
 
         ev.terminal, ev.direction = True, tr.direction
-        sol = solve_ivp(lambda t, y, c=c: c.rhs(y, None).copy(), (0.0, t_max), x,
-                        method="DOP853", rtol=1e-10, atol=1e-12, events=ev, dense_output=True)
+        rhs = bounded_rhs(lambda y, c=c: c.rhs(y, None), f"segment {j} ({m}) of {schedule.word}")
+        try:
+            with np.errstate(all="ignore"):  # bounded_rhs reports a diverging flow once
+                sol = solve_ivp(rhs, (0.0, t_max), x, method="DOP853", rtol=1e-10, atol=1e-12,
+                                events=ev, dense_output=True)
+        except WorkBoundError as exc:
+            raise ModelError(f"no guess: {exc}") from None
         if sol.status != 1:
             raise ModelError(
                 f"segment {j} ({m}) of {schedule.word}: the scheduled guard {tr.name} does not "

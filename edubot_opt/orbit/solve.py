@@ -37,7 +37,7 @@ from edubot_opt.core.jsonio import to_jsonable
 from edubot_opt.core.validate import check_choice, check_number, check_range, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
-from edubot_opt.sim.simulate import SimOptions, SimStatus, compiled, simulate
+from edubot_opt.sim.simulate import SimOptions, SimStatus, bounded_rhs, compiled, simulate
 
 __all__ = [
     "SolveOptions", "GaitSolver", "GaitSolution", "GaitStatus", "Admissibility",
@@ -560,9 +560,10 @@ def segment_margins(system: HybridSystem, bvp: ShootingBVP, w, p, j: int, opt: S
     c = compiled(system, m)
     c.rhs.set(1, p)
     c.guards.set(1, p)
-    sol = solve_ivp(lambda t, y, c=c: c.rhs(y, None).copy(), (0.0, max(Tj, 1e-300)),
-                    parts["X"][j][0], method="DOP853", rtol=opt.verify_rtol,
-                    atol=opt.verify_rtol * 1e-2, dense_output=True)
+    rhs = bounded_rhs(lambda y: c.rhs(y, None), f"segment {j} ({m}): re-simulation")
+    with np.errstate(all="ignore"):  # bounded_rhs reports a diverging flow once
+        sol = solve_ivp(rhs, (0.0, max(Tj, 1e-300)), parts["X"][j][0], method="DOP853",
+                        rtol=opt.verify_rtol, atol=opt.verify_rtol * 1e-2, dense_output=True)
     if sol.status != 0:
         raise ArithmeticError(f"segment {j} ({m}): re-simulation failed: {sol.message}")
     ts = np.linspace(0.0, Tj, opt.dense_points)

@@ -41,7 +41,8 @@ from edubot_opt.core.validate import (
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.sim.fast import FastFunction
 
-__all__ = ["SimOptions", "SimStatus", "Event", "SimulationResult", "simulate"]
+__all__ = ["SimOptions", "SimStatus", "Event", "SimulationResult", "simulate", "WorkBoundError",
+           "bounded_rhs"]
 
 
 @dataclass(frozen=True)
@@ -302,6 +303,36 @@ def _event_functions(
         ev.direction = d
         fns.append(ev)
     return fns
+
+
+class WorkBoundError(ArithmeticError):
+    """A direct ``solve_ivp`` integration used up its evaluation budget (:func:`bounded_rhs`)."""
+
+
+def bounded_rhs(rhs: Callable[[np.ndarray], np.ndarray], what: str,
+                budget: int | None = None) -> Callable:
+    """``fun(t, y)`` for :func:`scipy.integrate.solve_ivp` with a work bound.
+
+    For the integrations outside :func:`simulate` (guesses, re-simulations of a
+    segment): after ``budget`` evaluations (default ``SimOptions().max_evaluations``)
+    it raises :class:`WorkBoundError` naming ``what``; a non-finite vector field
+    raises it too. Wrap the solver call in ``np.errstate(all="ignore")``: the
+    checks here report a diverging flow once.
+    """
+    limit = SimOptions().max_evaluations if budget is None else budget
+    count = [0]
+
+    def fun(t, y):
+        if count[0] >= limit:
+            raise WorkBoundError(f"{what}: step limit of {limit} right-hand-side evaluations "
+                                 f"used up at t = {t:.6g} s (a stiff flow)")
+        count[0] += 1
+        out = rhs(y)
+        if not math.isfinite(out.sum()):
+            raise WorkBoundError(f"{what}: the vector field is not finite at t = {t:.6g} s")
+        return out.copy()
+
+    return fun
 
 
 class _WorkBound(Exception):
