@@ -419,6 +419,8 @@ class HybridSystem:
 
     def add_time_scale(self, name: str, expr: ca.SX, minimum: float, reason: str = "") -> TimeScale:
         """Declare a time scale ``expr(p)`` (s) that parameter sets must keep ``>= minimum``."""
+        if name in [t.name for t in self._time_scales]:
+            raise ModelError(f"time scale {name!r} is already defined")
         expr = self._column(expr, 1, f"time scale {name!r}")
         f = ca.Function("check", [self.p], [expr], {"allow_free": True})
         if f.has_free():
@@ -518,9 +520,11 @@ class HybridSystem:
         Raises
         ------
         ParameterError
-            An unknown or missing name, a vector of the wrong length, a value that
-            is not a finite real number inside its range, or a parameter set whose
-            declared time scale (:meth:`add_time_scale`) is below its minimum.
+            An unknown or missing name, a value that is not a finite real number
+            inside its range, or a parameter set whose declared time scale
+            (:meth:`add_time_scale`) is below its minimum.
+        ModelError
+            A vector of another length than :attr:`np`.
         """
         if values is None:
             p = np.array([q.default for q in self.parameters], float)
