@@ -302,6 +302,8 @@ CASES = [
                                                               {**P, "k2": 1000.0},
                                                               energy=math.nan),
      OptionError, r"edubot_symmetric_hop.energy = nan"),
+    ("floquet-without-orbit", lambda: solve_gait(damped(), P, [-4.0, 0.0, 0.0]).floquet(),
+     GaitError, r"no Floquet multipliers: the solution has no BVP \(status no_return"),
     # ------------------------------------------------------------ model builders
     ("edubot-model-variant", lambda: edubot_model("dampd"), ModelError, r"variant = 'dampd'"),
     ("edubot-model-liftoff", lambda: edubot_model("damped", liftoff="force"), ModelError,

@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from edubot_opt.core.errors import GaitError
 from edubot_opt.core.jsonio import multipliers_json
 
 __all__ = [
@@ -227,7 +228,18 @@ def _flow_jacobians(bvp) -> dict:
 
 
 def floquet_from_solution(sol) -> Floquet:
-    """Multipliers of a converged :class:`~edubot_opt.orbit.solve.GaitSolution`."""
+    """Multipliers of a converged :class:`~edubot_opt.orbit.solve.GaitSolution`.
+
+    Raises
+    ------
+    GaitError
+        ``sol`` has no BVP (no orbit was posed: its seed did not return or gave
+        no guess), so there is nothing to linearise.
+    """
+    if getattr(sol, "bvp", None) is None:
+        raise GaitError(f"no Floquet multipliers: the solution has no BVP (status "
+                        f"{getattr(getattr(sol, 'status', None), 'value', None)}: "
+                        f"{getattr(sol, 'message', '')})")
     bvp, sys, p = sol.bvp, sol.system, sol.params
     phi = _flow_jacobians(bvp)
     P = bvp.nlp_params(p, sol.energy if bvp.energy else None)
