@@ -133,7 +133,8 @@ def forced_guess(
                 sol = solve_ivp(rhs, (0.0, t_max), x, method="DOP853", rtol=1e-10, atol=1e-12,
                                 events=ev, dense_output=True)
         except WorkBoundError as exc:
-            raise ModelError(f"no guess: {exc}") from None
+            fast = system.fastest_time_scale(p)
+            raise ModelError(f"no guess: {exc}" + (f"; {fast}" if fast else "")) from None
         if sol.status != 1:
             raise ModelError(
                 f"segment {j} ({m}) of {schedule.word}: the scheduled guard {tr.name} does not "
