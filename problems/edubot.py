@@ -31,6 +31,8 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from edubot_opt.core.errors import ModelError, ParameterError, StateError
+from edubot_opt.core.validate import check_number
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
 from edubot_opt.model.presets import Preset, register_preset
 from edubot_opt.model.registry import register_model_factory
@@ -40,6 +42,46 @@ LIFTOFF_RULES = ("rest_length", "unilateral")
 PARAMETER_NAMES = ("M", "J", "w", "l0", "g", "k1", "k2", "B1", "B2", "gamma")
 
 _POS = {"lower": 0.0, "lower_strict": True}
+
+#: smallest admissible time scale of the EduBot dynamics (s). The simulator's DOP853
+#: and the BVP's fixed RK steps need tens of steps per time scale, over horizons of
+#: 5-25 s (a return map's ``t_max``, ``simulate``'s ``5 + N``): at 1e-3 s a run takes a
+#: few seconds (measured: 8 s of a standing robot with a roll time scale of 1e-3 s in
+#: 1.6 s), at 1e-4 s it took 93 s, and a BVP segment of ~0.1 s would need more shooting
+#: intervals than step control allows (64 x 12 steps). The bound still admits any leg
+#: spring: with the preset's J = M w^2 / 3 the roll scale binds first, at
+#: gamma k <= J / (w^2 (1e-3 s)^2) = 1.1e6 N/m, a leg compressing 15 um under the robot's
+#: weight (a rigid rod, not a spring); at the preset's springs the roll inertia may go
+#: down to gamma k2 w^2 (1e-3 s)^2 = 1.9e-5 kg m^2, 1/370 of the uniform rod's (a radius
+#: of gyration of 2.4 mm for legs 16 cm apart).
+MIN_TIME_SCALE = 1e-3
+
+
+def _time_scales(sysm: HybridSystem, damped: bool) -> None:
+    """Declare the fastest time scales of the model (see :data:`MIN_TIME_SCALE`)."""
+    M, J, w, l0, g = (sysm.sym(n) for n in ("M", "J", "w", "l0", "g"))
+    k = ca.fmax(sysm.sym("k1"), sysm.sym("k2"))
+    label = "k"
+    if damped:
+        # after maximum compression the leg is the stiffer spring gamma k
+        k, label = sysm.sym("gamma") * k, "gamma k"
+    why = ("the flow then varies faster than any integrator step over the simulation "
+           f"horizon (the stiffest leg spring {label} with k = max(k1, k2))")
+    sysm.add_time_scale(f"heave sqrt(M / ({label}))", ca.sqrt(M / k), MIN_TIME_SCALE, why)
+    sysm.add_time_scale(f"roll sqrt(J / ({label} w^2))", ca.sqrt(J / (k * w**2)),
+                        MIN_TIME_SCALE, why)
+    # a touchdown at rest length l0 falls from about l0: sqrt(l0 / g) is the flight's scale
+    sysm.add_time_scale("fall sqrt(l0 / g)", ca.sqrt(l0 / g), MIN_TIME_SCALE,
+                        "a flight shorter than this is below any integrator step")
+    if damped:
+        B = ca.fmax(sysm.sym("B1"), sysm.sym("B2"))
+        # a damper relaxes the leg at rate B / M (heave), B w^2 / J (roll)
+        sysm.add_time_scale("heave damping M / B", M / B, MIN_TIME_SCALE,
+                            "a damper this strong relaxes faster than any integrator step "
+                            "(B = max(B1, B2))")
+        sysm.add_time_scale("roll damping J / (B w^2)", J / (B * w**2), MIN_TIME_SCALE,
+                            "a damper this strong relaxes faster than any integrator step "
+                            "(B = max(B1, B2))")
 
 
 def _parameters(variant: str) -> list[Parameter]:
@@ -84,9 +126,13 @@ def edubot_model(
     HybridSystem
     """
     if variant not in VARIANTS:
-        raise ValueError(f"variant = {variant!r} is invalid; valid: {VARIANTS}")
+        raise ModelError(f"edubot_model: variant = {variant!r} is invalid; valid: {VARIANTS}")
     if liftoff not in LIFTOFF_RULES:
-        raise ValueError(f"liftoff = {liftoff!r} is invalid; valid: {LIFTOFF_RULES}")
+        raise ModelError(f"edubot_model: liftoff = {liftoff!r} is invalid; valid: "
+                         f"{LIFTOFF_RULES}")
+    if not isinstance(small_angle, (bool, np.bool_)):
+        raise ModelError(f"edubot_model: small_angle = {small_angle!r} is invalid: must be "
+                         "True or False")
     damped = variant == "damped"
     sa = "small-angle" if small_angle else "nonlinear"
     sysm = HybridSystem(
@@ -99,7 +145,10 @@ def edubot_model(
         ],
         _parameters(variant),
         description=__doc__.split("\n\n")[0],
+        # one preset serves both variants: the conservative model ignores the dampers
+        ignored_parameters=("B1", "B2", "gamma"),
     )
+    _time_scales(sysm, damped)
     h, hd, th, thd = (sysm.sym(n) for n in ("h", "hd", "th", "thd"))
     M, J, w, l0, g = (sysm.sym(n) for n in ("M", "J", "w", "l0", "g"))
     k = {1: sysm.sym("k1"), 2: sysm.sym("k2")}
@@ -187,7 +236,11 @@ def edubot_model(
                     f"LO{leg}", src, target("air"), guard, -1, info={**info, "kind": "liftoff"}
                 )
 
-    sysm.add_terminal("roll_over", c if not small_angle else ca.cos(th), -1,
+    # (pi/2)^2 - th^2, not cos th: the same zeros inside a revolution, but a sign change
+    # however far a step goes. A fast flight roll (26 rad/s at k1 = 6e5 N/m) is one DOP853
+    # step from th = 0.4 to -6.25, where cos th is positive again: the roll-over was
+    # missed and the next touchdown reported as a return of a robot upside down.
+    sysm.add_terminal("roll_over", (math.pi / 2) ** 2 - th**2, -1,
                       "rolled over (|th| reached pi/2)")
     sysm.add_terminal("body_ground", h, -1, "the body hit the ground (h reached 0)")
 
@@ -207,7 +260,10 @@ def edubot_model(
     )
     sysm.info.update(
         {"family": "edubot", "variant": variant, "small_angle": small_angle, "liftoff": liftoff,
-         "flight_mode": name("A", "air", "air")}
+         "flight_mode": name("A", "air", "air"),
+         "crossing_name": "touchdown",
+         "crossing_hint": "a touchdown needs the landing leg compressing: hd < 0 with no roll, "
+                          "-hd + w cos th thd > 0 on the landing side"}
     )
     return sysm
 
@@ -245,35 +301,70 @@ from . import edubot_presets  # noqa: E402, F401
 # --------------------------------------------------------------------- helpers
 def static_equilibrium(params) -> np.ndarray:
     """Static rest state of eq. 8 (both legs down, in assignment A)."""
-    v = dict(params)
-    M, g, w, l0, k1, k2 = (v[n] for n in ("M", "g", "w", "l0", "k1", "k2"))
+    M, g, w, l0, k1, k2 = _values(params, "static_equilibrium", ("M", "g", "w", "l0", "k1", "k2"))
     h0 = l0 - g * M / 4 * (1 / k1 + 1 / k2)
     s0 = g * M / (4 * w) * (1 / k1 - 1 / k2)
     if abs(s0) >= 1:
-        raise ValueError(f"no static equilibrium: sin th0 = {s0:.3g} is outside [-1, 1]")
+        raise StateError(f"no static equilibrium: sin th0 = {s0:.3g} is outside [-1, 1]")
     return np.array([h0, 0.0, math.asin(s0), 0.0])
 
 
 def default_energy(params) -> float:
     """``E0 = M g l0 + M 0.59^2 / 2`` of docs/model.md (level touchdown at 0.59 m/s)."""
-    v = dict(params)
-    return v["M"] * v["g"] * v["l0"] + v["M"] * 0.59**2 / 2
+    M, g, l0 = _values(params, "default_energy", ("M", "g", "l0"))
+    return M * g * l0 + M * 0.59**2 / 2
+
+
+def _values(params, owner: str, names: tuple[str, ...]) -> list[float]:
+    """The named EduBot parameters of a mapping, each a finite number > 0."""
+    if not isinstance(params, dict) and not hasattr(params, "keys"):
+        raise ParameterError(f"{owner}: params = {params!r} is invalid: give a mapping of the "
+                             f"parameters {', '.join(names)}")
+    missing = [n for n in names if n not in params]
+    if missing:
+        raise ParameterError(f"{owner}: missing parameter{'s' if len(missing) > 1 else ''} "
+                             f"{', '.join(missing)} (needs {', '.join(names)})")
+    return [check_number(owner, n, params[n], 0.0, lower_strict=True, error=ParameterError)
+            for n in names]
 
 
 def touchdown_state(system: HybridSystem, params, hd: float, th: float, thd: float) -> np.ndarray:
-    """Pre-touchdown state on the section ``l0 = h - w sin|th|`` from ``(hd, th, thd)``."""
-    pv = system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float)
-    return np.asarray(system.function("lift")([hd, th, thd], pv)).ravel()
+    """Pre-touchdown state on the section ``l0 = h - w sin|th|`` from ``(hd, th, thd)``.
+
+    Raises
+    ------
+    StateError
+        ``(hd, th, thd)`` not finite real numbers, ``|th| >= pi/2`` (rolled over)
+        or no touchdown: the landing leg must be compressing
+        (``-hd + w cos th thd > 0`` on the landing side; ``hd < 0`` without roll).
+    ParameterError
+        Invalid parameters.
+    """
+    pv = system.param_vector(params)
+    return system.section_state([hd, th, thd], pv, "touchdown_state", crossing=True)
 
 
 def hd_at_energy(system: HybridSystem, params, th: float, thd: float, energy: float) -> float:
-    """Touchdown ``hd < 0`` on the section with total energy ``energy`` (conservative model)."""
-    v = system.param_dict(system.param_vector(params))
-    x = touchdown_state(system, v, 0.0, th, thd)
+    """Touchdown ``hd < 0`` on the section with total energy ``energy`` (conservative model).
+
+    Raises
+    ------
+    OptionError
+        ``energy``, ``th`` or ``thd`` not a finite real number.
+    ValueError
+        ``energy`` below the potential energy at ``(th, thd)``.
+    """
+    energy = check_number("hd_at_energy", "energy", energy)
+    th = check_number("hd_at_energy", "th", th, -math.pi / 2, math.pi / 2, True, True)
+    thd = check_number("hd_at_energy", "thd", thd)
+    pv = system.param_vector(params)
+    v = system.param_dict(pv)
+    x = np.asarray(system.function("lift")([0.0, th, thd], pv)).ravel()
     pot = v["M"] * v["g"] * x[0] + v["J"] * thd**2 / 2
     kin = energy - pot
     if kin < 0:
-        raise ValueError(f"energy {energy:g} J is below the potential {pot:g} J at th = {th:g}")
+        raise StateError(f"hd_at_energy: energy = {energy:g} J is below the potential "
+                         f"{pot:g} J at th = {th:g}, thd = {thd:g}: no touchdown at that energy")
     return -math.sqrt(2 * kin / v["M"])
 
 
@@ -555,11 +646,12 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
     if system.info.get("family") != "edubot" or variant not in VARIANTS:
         raise GaitError(f"named gaits need a model built by edubot_model, got {system.name}")
     v = system.param_dict(
-        system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float)
+        system.param_vector(params)
     )
     first = GAIT_ENDS[gait][0]
     if variant == "conservative":
-        energy = default_energy(v) if energy is None else float(energy)
+        energy = default_energy(v) if energy is None else check_number("edubot_gait", "energy",
+                                                                       energy)
     elif energy is not None:
         raise GaitError(
             f"energy = {energy!r} is only for the conservative model: the damped model's "
@@ -763,7 +855,7 @@ def edubot_symmetric_hop(system: HybridSystem, params, energy: float | None = No
     if system.info.get("family") != "edubot" or variant not in VARIANTS:
         raise GaitError(f"the symmetric hop needs a model built by edubot_model, got {system.name}")
     v = system.param_dict(
-        system.param_vector(params) if isinstance(params, dict) else np.asarray(params, float))
+        system.param_vector(params))
     pairs = [("k1", "k2")] + ([("B1", "B2")] if variant == "damped" else [])
     for a, b in pairs:
         if v[a] != v[b]:
@@ -774,7 +866,8 @@ def edubot_symmetric_hop(system: HybridSystem, params, energy: float | None = No
     word = SYMMETRIC_HOP_WORDS[variant]
     p = system.param_vector(v)
     if variant == "conservative":
-        energy = default_energy(v) if energy is None else float(energy)
+        energy = (default_energy(v) if energy is None
+                  else check_number("edubot_symmetric_hop", "energy", energy))
         q = [hd_at_energy(system, v, 0.0, 0.0, energy), 0.0, 0.0]
         return solve_coincident(system, p, word, q, energy=energy, **kw)
     if energy is not None:

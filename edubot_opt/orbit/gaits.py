@@ -19,6 +19,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from edubot_opt.core.errors import ModelError, NoReturnError
+from edubot_opt.core.validate import check_count, check_number, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.solve import (
     Admissibility,
@@ -37,7 +38,13 @@ from edubot_opt.orbit.transcription import (
     guess_from_simulation,
 )
 from edubot_opt.sim.returnmap import ReturnMap
-from edubot_opt.sim.simulate import SimOptions, SimulationResult, compiled
+from edubot_opt.sim.simulate import (
+    SimOptions,
+    SimulationResult,
+    WorkBoundError,
+    bounded_rhs,
+    compiled,
+)
 
 __all__ = ["GaitGuess", "discover", "forced_guess", "solve_gait"]
 
@@ -52,9 +59,7 @@ class GaitGuess:
 
 
 def _pvec(system: HybridSystem, params) -> np.ndarray:
-    if isinstance(params, Mapping):
-        return system.param_vector(params)
-    return np.asarray(params, float)
+    return system.param_vector(params)
 
 
 def discover(
@@ -75,8 +80,8 @@ def discover(
     # a guess needs the event sequence and a rough orbit, not 12 digits
     P = ReturnMap(system, _pvec(system, params), mirrored=mirrored,
                   options=options or SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0))
-    q = np.asarray(q, float)
-    for _ in range(settle):
+    q = check_vector("discover", "section state q", q, P.dim, P.section.chart_names)
+    for _ in range(check_count("discover", "settle", settle)):
         q = P(q)
     r = P.evaluate(q)
     if not r.success:
@@ -122,8 +127,14 @@ def forced_guess(
             return side * d * max(abs(g), 1e-300) if on_zero and t == 0.0 else g
 
         ev.terminal, ev.direction = True, tr.direction
-        sol = solve_ivp(lambda t, y, c=c: c.rhs(y, None).copy(), (0.0, t_max), x,
-                        method="DOP853", rtol=1e-10, atol=1e-12, events=ev, dense_output=True)
+        rhs = bounded_rhs(lambda y, c=c: c.rhs(y, None), f"segment {j} ({m}) of {schedule.word}")
+        try:
+            with np.errstate(all="ignore"):  # bounded_rhs reports a diverging flow once
+                sol = solve_ivp(rhs, (0.0, t_max), x, method="DOP853", rtol=1e-10, atol=1e-12,
+                                events=ev, dense_output=True)
+        except WorkBoundError as exc:
+            fast = system.fastest_time_scale(p)
+            raise ModelError(f"no guess: {exc}" + (f"; {fast}" if fast else "")) from None
         if sol.status != 1:
             raise ModelError(
                 f"segment {j} ({m}) of {schedule.word}: the scheduled guard {tr.name} does not "
@@ -204,7 +215,11 @@ def solve_gait(
         If a given ``sequence`` is impossible or ``solver`` was built for another.
     """
     p = _pvec(system, params)
-    q = np.asarray(q, float)
+    q = check_vector("solve_gait", "section state q", q, len(system.require_section().chart_names),
+                     system.require_section().chart_names)
+    settle = check_count("solve_gait", "settle", settle)
+    if energy is not None:
+        energy = check_number("solve_gait", "energy", energy)
     seed = q.copy()
     where = f"seed q = {seed.tolist()} of {system.name}"
     no_return = ""  # why the simulation from the seed does not return, if it does not
