@@ -32,7 +32,8 @@ __all__ = [
     "EXIT_INTERRUPTED", "EXIT_TERMINATED", "COMMON_EXIT_CODES_TEXT", "Parser", "add_common_options",
     "model_from_args", "ModelSetup", "load_models", "print_json", "units_json", "model_json",
     "positive_int", "positive_float", "finite_float", "set_item", "check_writable",
-    "check_report_path", "require_edubot",
+    "check_report_path", "check_output", "check_plot_stem", "check_folder", "file_kind",
+    "add_mkdir_option", "require_edubot",
 ]
 
 PROG = "edubot-opt"
@@ -331,30 +332,221 @@ def params_lines(setup: ModelSetup) -> list[str]:
 
 
 # ------------------------------------------------------------ output files
-def check_writable(path: str, option: str, create: bool) -> None:
-    """Raise :class:`ParameterError` unless ``path`` can be written (checked before solving).
+#: kernel file systems: nothing of a command's output belongs there
+_SPECIAL_ROOTS = ("/proc", "/sys")
+#: what a file can be found to be (:func:`file_kind`), as a key and a phrase
+KIND_EMPTY, KIND_TEXT = "empty", "text"
 
-    With ``create`` the missing parent directories may be made (``--plot``);
-    otherwise the parent directory must exist (``--out``).
+
+def add_mkdir_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--mkdir``: create the missing parent folders of the output files."""
+    parser.add_argument(
+        "--mkdir", action="store_true",
+        help="create missing parent folders of the output files (default: they must exist; "
+        "checked before any work)")
+
+
+def file_kind(path: str | os.PathLike) -> tuple[str, str]:
+    """``(key, phrase)`` of what the existing file ``path`` is, from its first bytes.
+
+    Keys: ``'empty'``, ``'json:<schema>'`` (an edubot_opt document), ``'json'``,
+    ``'netcdf:<schema>'``, ``'netcdf'``, ``'hdf5'``, ``'png'``, ``'pdf'``, ``'text'``,
+    ``'binary'``. The phrase names it for an error message ("an edubot_opt.branch
+    file", "a netCDF file", ...).
     """
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    if not head:
+        return KIND_EMPTY, "an empty file"
+    if head.startswith((b"CDF\x01", b"CDF\x02")):
+        m = re.search(rb"edubot_opt\.[a-z_.]+", head)
+        if m:
+            schema = m.group().decode()
+            return f"netcdf:{schema}", f"an {schema} file (netCDF; edubot-opt sweep --out)"
+        return "netcdf", "a netCDF file"
+    if head.startswith(b"\x89HDF"):
+        return "hdf5", "an HDF5/netCDF-4 file"
+    if head.startswith(b"\x89PNG"):
+        return "png", "a PNG image"
+    if head.startswith(b"%PDF"):
+        return "pdf", "a PDF document"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        return "binary", "a binary file"
+    if text.lstrip().startswith("{"):
+        m = re.search(r'"schema"\s*:\s*"([^"]*)"', text)
+        if m:
+            return f"json:{m.group(1)}", f"an {m.group(1)} file (JSON)"
+        return "json", "a JSON file"
+    return KIND_TEXT, "a text file"
+
+
+def _special_root(target: str) -> str | None:
+    real = os.path.realpath(target)
+    for root in _SPECIAL_ROOTS:
+        if real == root or real.startswith(root + os.sep):
+            return root
+    return None
+
+
+def _probe_folder(folder: str, option: str, path: str, error) -> None:
+    """Raise ``error`` unless a file can be created in ``folder`` (tried, not guessed:
+    ``os.access`` says yes to root on a read-only file system)."""
+    import tempfile
+
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".edubot-opt-probe-", dir=folder)
+    except OSError as exc:
+        raise error(f"{option} {path!r}: cannot write in the folder {folder!r} "
+                    f"({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def _parent_folder(target: str, option: str, path: str, create: bool, hint: str | None,
+                   error) -> str:
+    """The existing (or, with ``create``, created) parent folder of ``target``."""
+    folder = os.path.dirname(target)
+    if os.path.isdir(folder):
+        return folder
+    if os.path.exists(folder):
+        raise error(f"{option} {path!r}: {folder!r} is not a folder")
+    if not create:
+        how = f" ({hint} creates it)" if hint else ""
+        raise error(f"{option} {path!r}: the folder {folder!r} does not exist{how}")
+    top = folder
+    while not os.path.exists(top):
+        top = os.path.dirname(top)
+    if not os.path.isdir(top):
+        raise error(f"{option} {path!r}: {top!r} is not a folder")
+    _probe_folder(top, option, path, error)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        raise error(f"{option} {path!r}: cannot create the folder {folder!r} "
+                    f"({exc.strerror or exc})") from None
+    return folder
+
+
+def check_output(path: str, option: str, *, create: bool = False,
+                 kinds: Sequence[str] | None = None, what: str = "file",
+                 hint: str | None = "--mkdir", error=None) -> str:
+    """Check that the output file ``path`` of ``option`` can be written, before any work.
+
+    Refused (``error``, default :class:`ParameterError`; exit 2): an empty name, a
+    name ending in a folder separator, a path under ``/proc`` or ``/sys``, an
+    existing folder, device, FIFO or socket, an existing file whose kind
+    (:func:`file_kind`) is not in ``kinds`` (so a file of another kind is never
+    overwritten), a missing parent folder (created only with ``create``) and a
+    folder in which no file can be created.
+
+    Parameters
+    ----------
+    kinds
+        :func:`file_kind` keys an existing file may have (default: any).
+    what
+        What the option writes, for the messages ("branch file", "report").
+    hint
+        The option that creates missing folders, named in the message.
+
+    Returns
+    -------
+    str
+        The absolute path.
+    """
+    error = error or ParameterError
+    if not isinstance(path, str) or not path.strip():
+        raise error(f"{option} needs a {what} name, got {path!r}")
     target = os.path.abspath(path)
     if os.path.isdir(target):
-        raise ParameterError(f"{option} {path!r} is a directory; give a file name")
-    folder = os.path.dirname(target)
-    while create and not os.path.exists(folder):
-        folder = os.path.dirname(folder)
-    if not os.path.isdir(folder):
-        raise ParameterError(f"{option} {path!r}: the directory {folder!r} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ParameterError(f"{option} {path!r}: the directory {folder!r} is not writable")
+        raise error(f"{option} {path!r} is a directory; give a {what} name")
+    if path.endswith(("/", os.sep)):
+        raise error(f"{option} {path!r} ends with a folder separator; give a {what} name")
+    root = _special_root(target)
+    if root is not None:
+        raise error(f"{option} {path!r} is under {root} (a kernel file system); give a {what} "
+                    "in an ordinary folder")
+    if os.path.lexists(target):
+        import stat
+
+        mode = os.stat(target).st_mode if os.path.exists(target) else 0
+        if not stat.S_ISREG(mode):
+            raise error(f"{option} {path!r} exists and is not a regular file (a device, FIFO, "
+                        "socket or broken link); it is not replaced")
+        if kinds is not None:
+            try:
+                key, phrase = file_kind(target)
+            except OSError as exc:
+                raise error(f"{option} {path!r}: cannot read the existing file "
+                            f"({exc.strerror or exc})") from None
+            if key not in kinds:
+                raise error(f"{option} {path!r} exists and is {phrase}, not a {what}; it is "
+                            "not overwritten (remove it or give another name)")
+    folder = _parent_folder(target, option, path, create, hint, error)
+    _probe_folder(folder, option, path, error)
+    return target
 
 
-def check_report_path(path: str) -> None:
-    """Raise :class:`OptionError` unless the ``--report`` file can be written."""
-    folder = os.path.dirname(os.path.abspath(path))
-    if os.path.isdir(path):
-        raise OptionError(f"--report {path!r} is a directory; give a file name such as report.md")
-    if not os.path.isdir(folder):
-        raise OptionError(f"--report {path!r}: the folder {folder!r} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OptionError(f"--report {path!r}: the folder {folder!r} is not writable")
+def check_writable(path: str, option: str, create: bool = False, *,
+                   kinds: Sequence[str] | None = None, what: str = "file",
+                   hint: str | None = None) -> None:
+    """Raise :class:`ParameterError` unless ``path`` can be written (checked before solving).
+
+    With ``create`` the missing parent folders are created now (``--plot``,
+    ``--mkdir``); otherwise the parent folder must exist (``--out``). See
+    :func:`check_output` for what is refused.
+    """
+    check_output(path, option, create=create, kinds=kinds, what=what, hint=hint)
+
+
+#: kinds of an existing file that a plot of each format may replace
+_PLOT_KINDS = {"png": (KIND_EMPTY, "png"), "pdf": (KIND_EMPTY, "pdf")}
+
+
+def check_plot_stem(stem: str, suffixes: Sequence[str], option: str = "--plot",
+                    create: bool = False, formats: Sequence[str] = ("png", "pdf")) -> None:
+    """Check every figure ``STEM_SUFFIX.FORMAT`` a ``--plot STEM`` writes (before any work)."""
+    if not isinstance(stem, str) or not stem.strip():
+        raise ParameterError(f"{option} needs a file-name stem, got {stem!r}")
+    if stem.endswith(("/", os.sep)):
+        raise ParameterError(f"{option} {stem!r} ends with a folder separator; give a "
+                             "file-name stem such as plots/run1")
+    for suffix in suffixes:
+        for fmt in formats:
+            check_output(f"{stem}_{suffix}.{fmt}", option, create=create,
+                         kinds=_PLOT_KINDS.get(fmt), what=f"{fmt.upper()} figure",
+                         hint="--mkdir")
+
+
+def check_folder(path: str, option: str, create: bool = False, hint: str | None = "--mkdir"
+                 ) -> str:
+    """Check an output folder: it exists and takes files, or its parent does (before any work).
+
+    The folder itself is created by the command; its missing parents only with
+    ``create``. Raises :class:`OptionError`.
+    """
+    if not isinstance(path, str) or not path.strip():
+        raise OptionError(f"{option} needs a folder name, got {path!r}")
+    target = os.path.abspath(path)
+    root = _special_root(target)
+    if root is not None:
+        raise OptionError(f"{option} {path!r} is under {root} (a kernel file system); give an "
+                          "ordinary folder")
+    if os.path.exists(target):
+        if not os.path.isdir(target):
+            raise OptionError(f"{option} {path!r} exists and is not a directory")
+        _probe_folder(target, option, path, OptionError)
+        return target
+    folder = _parent_folder(target, option, path, create, hint, OptionError)
+    _probe_folder(folder, option, path, OptionError)
+    return target
+
+
+def check_report_path(path: str, create: bool = False) -> None:
+    """Raise :class:`OptionError` unless the ``--report`` file can be written.
+
+    An existing report is replaced only if it is text (never a data file or a figure).
+    """
+    check_output(path, "--report", create=create, kinds=(KIND_EMPTY, KIND_TEXT),
+                 what="report file", hint="--mkdir", error=OptionError)

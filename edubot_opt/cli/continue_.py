@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -13,9 +14,13 @@ from edubot_opt.cli.common import (
     EXIT_OK,
     EXIT_STOPPED,
     EXIT_USAGE,
+    KIND_EMPTY,
+    PROG,
     ModelSetup,
     add_common_options,
-    check_writable,
+    add_mkdir_option,
+    check_output,
+    check_plot_stem,
     error_line,
     finite_float,
     model_from_args,
@@ -28,7 +33,14 @@ from edubot_opt.cli.common import (
     units_json,
 )
 from edubot_opt.cli.fixed_point import UNITS, check_gait, gait_energy, solve_named_gait
-from edubot_opt.core.errors import GaitNotFoundError, ModelError, NoReturnError, ParameterError
+from edubot_opt.core import signals
+from edubot_opt.core.errors import (
+    GaitNotFoundError,
+    ModelError,
+    NoReturnError,
+    OptionError,
+    ParameterError,
+)
 from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 
 __all__ = ["add_parser", "cmd_continue", "EXIT_CODES_TEXT"]
@@ -46,7 +58,17 @@ exit codes:
   2  usage error: bad option, parameter name or value (one line on stderr)
   3  the start gait was not found at the start parameters
   4  the continuation stalled (step size below its minimum; numerical)
-  130  interrupted (Ctrl-C): the branch so far is saved in --out"""
+  130  interrupted (Ctrl-C, SIGINT): the branch so far is saved in --out
+       (status interrupted); --resume continues it
+  143  terminated (SIGTERM): as for 130
+While it runs, --out holds a checkpoint (status running) rewritten atomically
+every --checkpoint-every points, so a run that is killed (SIGKILL, power loss)
+loses at most those points; --resume continues from it."""
+
+#: default of --checkpoint-every
+CHECKPOINT_EVERY = 5
+#: the file kinds --out may replace: a branch file (or an empty file)
+_OUT_KINDS = (KIND_EMPTY, "json:edubot_opt.branch")
 
 
 class _StopBranch(Exception):
@@ -101,7 +123,8 @@ def add_parser(sub) -> None:
     )
     cp.add_argument(
         "--max-points", type=positive_int, default=400, metavar="N",
-        help="largest number of branch points (default 400)",
+        help="largest number of branch points, the start point included (default 400; 1 "
+        "gives the start point alone); with --resume the points already in --out count",
     )
     cp.add_argument(
         "--through-folds", action="store_true",
@@ -109,15 +132,39 @@ def add_parser(sub) -> None:
     )
     cp.add_argument(
         "--out", default=None, metavar="FILE",
-        help="save the branch (all points, tangents and special points) to FILE (JSON)",
+        help="save the branch (all points, tangents and special points) to FILE (JSON); an "
+        "existing FILE must be a branch file (any other kind is refused, not overwritten)",
+    )
+    cp.add_argument(
+        "--checkpoint-every", type=_nonnegative_int, default=CHECKPOINT_EVERY, metavar="N",
+        help=f"rewrite --out every N new points while running (default {CHECKPOINT_EVERY}; "
+        "0: only at the end and on a signal)",
+    )
+    cp.add_argument(
+        "--resume", action="store_true",
+        help="continue the branch saved in --out (a finished, interrupted or checkpointed "
+        "run) from its last point instead of solving the start gait; the model and "
+        "parameters must be those of the file",
     )
     cp.add_argument(
         "--plot", default=None, metavar="STEM",
         help="write STEM_bifurcation, STEM_spectral_radius and (EduBot) STEM_max_roll as PNG "
         "and PDF",
     )
+    add_mkdir_option(cp)
     add_common_options(cp)
     cp.set_defaults(handler=cmd_continue)
+
+
+def _nonnegative_int(text: str) -> int:
+    """An integer >= 0."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {n}")
+    return n
 
 
 def _continue_param(setup: ModelSetup, name: str | None, energy: float | None) -> str:
@@ -209,11 +256,63 @@ def _units(setup: ModelSetup, param: str) -> dict:
 
 
 def _save_branch(branch, path: str) -> str:
-    """Save with :func:`edubot_opt.io.persistence.save_branch`; returns how."""
+    """Save with :func:`edubot_opt.io.persistence.save_branch`; returns how.
+
+    Signals wait until the file is written (:func:`edubot_opt.core.signals.shielded`).
+    """
     from edubot_opt.io.persistence import save_branch
 
-    save_branch(branch, path)
+    with signals.shielded():
+        save_branch(branch, path)
     return "edubot_opt.io.persistence.save_branch"
+
+
+def _checkpoint(branch, path: str) -> None:
+    """Save the running ``branch`` to ``path``, marked as a checkpoint (status running).
+
+    The branch's own status and message are restored afterwards.
+    """
+    status, message = branch.status, branch.message
+    branch.status = "running"
+    branch.message = (f"checkpoint: {len(branch.points)} points so far, written while the run "
+                      "went on; a file that still says so was left by a run that was killed "
+                      "(--resume continues it)")
+    try:
+        _save_branch(branch, path)
+    finally:
+        branch.status, branch.message = status, message
+
+
+def _load_resume(path: str, setup: ModelSetup, param: str, energy: float | None):
+    """The branch in ``--out`` to resume; usage errors name the mismatch."""
+    import os
+
+    from edubot_opt.io.persistence import load_branch
+
+    if not os.path.exists(path):
+        raise OptionError(f"--resume: --out {path!r} does not exist (nothing to resume; run "
+                          "without --resume to start a branch)")
+    branch = load_branch(path)  # PersistenceError (exit 2) names the file and the reason
+    if not branch.points:
+        raise OptionError(f"--resume: --out {path!r} holds no points")
+    if branch.model != setup.system.name or branch.param != param:
+        raise OptionError(f"--resume: --out {path!r} holds a branch of {branch.model} in "
+                          f"{branch.param}, not of {setup.system.name} in {param}")
+    other = [k for k, v in setup.params.items()
+             if k != param and k in branch.params and branch.params[k] != v]
+    if other:
+        k = other[0]
+        raise OptionError(f"--resume: --out {path!r} was computed with {k} = "
+                          f"{branch.params[k]:g}, not {setup.params[k]:g}; give the same "
+                          "--model, --preset and --set as the run that wrote it")
+    if param != "energy":
+        stored = branch.energy
+        same = (stored is None) == (energy is None) and (
+            energy is None or abs(stored - energy) <= 1e-12 * max(1.0, abs(energy)))
+        if not same:
+            raise OptionError(f"--resume: --out {path!r} was computed at energy {stored}, "
+                              f"not {energy}")
+    return branch
 
 
 def _thin(branch, rows: int = _TABLE_ROWS) -> list[int]:
@@ -333,7 +432,7 @@ def cmd_continue(args: argparse.Namespace) -> int:
     if args.to is not None and param != "energy":
         setup.system.parameter(param).validate(args.to)  # ParameterError: exit 2
     ContinuationOptions = engine.ContinuationOptions
-    kw = {"max_points": max(args.max_points, 2)}
+    kw = {"max_points": args.max_points}
     if args.ds_max is not None:
         kw["ds_max"] = args.ds_max
     if args.ds is not None:
@@ -342,14 +441,29 @@ def cmd_continue(args: argparse.Namespace) -> int:
     elif "ds_max" in kw:
         kw["ds"] = min(ContinuationOptions.ds, kw["ds_max"])
     options = ContinuationOptions(**kw)  # OptionError (exit 2) names a bad combination
-    if args.out:
-        check_writable(args.out, "--out", create=False)
-    if args.plot:
-        check_writable(f"{args.plot}_bifurcation.png", "--plot", create=True)
+    # every output checked before any work: a bad path must not cost the run
+    if args.resume and args.out is None:
+        raise OptionError("--resume continues the branch in --out; give --out FILE")
+    if args.out is not None:
+        check_output(args.out, "--out", create=args.mkdir, kinds=_OUT_KINDS,
+                     what="branch file")
+    if args.plot is not None:
+        suffixes = ["bifurcation", "spectral_radius"] + (["max_roll"] if setup.is_edubot
+                                                          else [])
+        check_plot_stem(args.plot, suffixes, create=args.mkdir)
+    previous = _load_resume(args.out, setup, param, energy) if args.resume else None
+    if previous is not None:
+        explicit = {k: v for k, v in kw.items() if k != "max_points"}
+        options = replace(previous.options, max_points=args.max_points, **explicit)
     units = _units(setup, param)
 
     t0 = time.perf_counter()
-    sol, why = _start_gait(setup, gait, energy)
+    if previous is not None:
+        last = previous.points[-1]
+        sol, why = True, f"resumed from {args.out} ({len(previous.points)} points)"
+    else:
+        with signals.converting():
+            sol, why = _start_gait(setup, gait, energy)
     if sol is None:
         start = {"found": False, "status": "start_not_found", "message": why}
         if args.json:
@@ -358,9 +472,16 @@ def cmd_continue(args: argparse.Namespace) -> int:
         else:
             print(f"status  start_not_found: {why}")
         return EXIT_STOPPED
-    mu0 = energy if param == "energy" else setup.params[param]
-    start = {"found": True, "param": mu0, "sequence": list(sol.sequence),
-             "touchdown": sol.touchdown(), "message": why}
+    if previous is not None:
+        mu0 = last.param
+        names = setup.system.state_names
+        start = {"found": True, "param": mu0, "sequence": list(last.sequence),
+                 "touchdown": dict(zip(names, (float(v) for v in last.z0), strict=True)),
+                 "message": why}
+    else:
+        mu0 = energy if param == "energy" else setup.params[param]
+        start = {"found": True, "param": mu0, "sequence": list(sol.sequence),
+                 "touchdown": sol.touchdown(), "message": why}
 
     bar = None
     if not args.json and sys.stderr.isatty():
@@ -378,11 +499,19 @@ def cmd_continue(args: argparse.Namespace) -> int:
             bar.n = min(bar.total, abs(mu - mu0))
         bar.set_description_str(f"{param} = {mu:.8g}", refresh=True)
 
-    holder: dict = {}
-    n_folds = [0]
+    holder: dict = {} if previous is None else {"branch": previous}
+    n_folds = [0 if previous is None else
+               sum(1 for s in previous.special_points if s.type == "fold")]
+    since = [0]
 
     def on_point(branch) -> None:
         holder["branch"] = branch
+        since[0] += 1
+        if args.out is not None and args.checkpoint_every and \
+                since[0] >= args.checkpoint_every:
+            _checkpoint(branch, args.out)
+            since[0] = 0
+        signals.check()  # a signal a library swallowed ends the run at this point
         folds = sum(1 for s in branch.special_points if s.type == "fold")
         if folds > n_folds[0]:
             n_folds[0] = folds
@@ -390,19 +519,29 @@ def cmd_continue(args: argparse.Namespace) -> int:
                 raise _StopBranch
 
     try:
-        branch = engine.continue_gait(sol, param, to=args.to, options=options,
-                                      progress=progress, on_point=on_point)
+        with signals.converting():  # a CasADi-mangled interrupt is an interrupt
+            if previous is not None:
+                from edubot_opt.io.persistence import resume_branch
+
+                branch = resume_branch(previous, to=args.to, options=options,
+                                       progress=progress, on_point=on_point)
+            else:
+                branch = engine.continue_gait(sol, param, to=args.to, options=options,
+                                              progress=progress, on_point=on_point)
     except _StopBranch:
         branch = holder["branch"]
         fold = [s for s in branch.special_points if s.type == "fold"][-1]
         branch.status = "fold"
         branch.message = (f"the branch folds at {param} = {fold.param:.10g} (stopped there; "
                           "--through-folds continues around it)")
-    except KeyboardInterrupt:
-        if args.out and "branch" in holder:
+    except KeyboardInterrupt as exc:
+        if args.out is not None and "branch" in holder:
             b = holder["branch"]
-            b.status, b.message = "interrupted", "interrupted by the user"
+            how = "SIGTERM" if getattr(exc, "exit_code", 130) == 143 else "SIGINT (Ctrl-C)"
+            b.status, b.message = "interrupted", f"interrupted by {how}"
             _save_branch(b, args.out)
+            print(f"{PROG}: saved {len(b.points)} points to {args.out} (status interrupted; "
+                  "--resume continues it)", file=sys.stderr, flush=True)
         raise
     finally:
         if bar is not None:
@@ -412,7 +551,7 @@ def cmd_continue(args: argparse.Namespace) -> int:
     # the branch is reported even if a file cannot be written at the end
     problems = []
     saved = None
-    if args.out:
+    if args.out is not None:
         try:
             saved = _save_branch(branch, args.out)
         except OSError as exc:

@@ -9,7 +9,10 @@ One module per command (:mod:`~edubot_opt.cli.simulate`,
 dispatches.
 
 Exit codes common to every command: 0 success, 2 usage error (one line on
-stderr), 130 interrupted; each command's ``--help`` lists its own.
+stderr), 130 interrupted (SIGINT), 143 terminated (SIGTERM); each command's
+``--help`` lists its own. A signal is handled the same way whatever library runs
+when it arrives (:mod:`edubot_opt.core.signals`): the command saves what it
+computed where it saves, and exits 130 or 143.
 """
 
 from __future__ import annotations
@@ -102,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(glue_negative_values(argv))
-        with signals.converting():
+        with signals.quiet_casadi(), signals.converting():
             return int(args.handler(args))
     except SystemExit as exc:  # argparse: --help, --version (0) or a usage error (2, printed)
         code = exc.code

@@ -62,7 +62,7 @@ class ContinuationOptions:
     grow, shrink
         Step factors after an easy step (``<= easy_iterations`` IPOPT iterations) / a failure.
     max_points
-        Largest number of branch points.
+        Largest number of branch points, the start point included (1: the start alone).
     locate_tol
         Tolerance in ``mu`` when locating special points.
     detect
@@ -113,7 +113,7 @@ class ContinuationOptions:
         check_range(o, "grow", self.grow, 1.0)
         check_range(o, "shrink", self.shrink, 0.0, 1.0, lower_strict=True, upper_strict=True)
         check_range(o, "easy_iterations", self.easy_iterations, 0, integer=True)
-        check_range(o, "max_points", self.max_points, 2, 10**6, integer=True)
+        check_range(o, "max_points", self.max_points, 1, 10**6, integer=True)
         check_range(o, "locate_tol", self.locate_tol, 0.0, lower_strict=True)
         check_range(o, "scale", self.scale, 0.0)
         check_range(o, "max_sequence_changes", self.max_sequence_changes, 0, integer=True)

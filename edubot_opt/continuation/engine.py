@@ -50,6 +50,7 @@ from edubot_opt.continuation.step import (
     solution_at,
 )
 from edubot_opt.continuation.switching import SwitchResult, switch_period_doubling
+from edubot_opt.core import signals
 from edubot_opt.core.errors import ModelError
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver, ipopt_converged
 
@@ -323,7 +324,8 @@ class _Run:
                                                       branch.points[-1], {"reason": "target"}))
         else:
             branch.status = BranchStatus.MAX_POINTS
-            branch.message = f"{self.opt.max_points} points"
+            n = self.opt.max_points
+            branch.message = f"{n} point{'s' if n != 1 else ''}"
         return branch
 
 
@@ -363,6 +365,8 @@ def continue_gait(
     """
     run = _Run(solution, param, to, options or ContinuationOptions(), branch, progress, on_point)
     while not run.done and len(run.branch.points) < run.opt.max_points:
+        # a signal IPOPT swallowed in the last step's corrector ends the run here
+        signals.check()
         if run.target_reached():
             break
         run.step()

@@ -8,21 +8,30 @@ before it raises: :func:`check` (called after every solver call) raises it again
 where the library swallowed it, and :func:`converting` turns whatever exception
 escapes while a signal is pending into :class:`Interrupted`, which commands
 catch (it is a ``KeyboardInterrupt``) to save what they computed.
+
+:func:`shielded` defers the raise while a file is written (the signal is still
+recorded and raised when the write is done), so a second Ctrl-C cannot cut a
+save short; :func:`quiet_casadi` drops the ``WARNING("KeyboardInterruptException")``
+line CasADi prints on stderr when a signal stops IPOPT, which the command's own
+"interrupted" line replaces.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 
-__all__ = ["Interrupted", "install", "pending", "check", "clear", "converting"]
+__all__ = ["Interrupted", "install", "pending", "check", "clear", "converting", "shielded",
+           "quiet_casadi"]
 
 #: the signals :func:`install` handles
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
 _pending: int | None = None
+_shield_depth = 0
 
 
 class Interrupted(KeyboardInterrupt):
@@ -45,7 +54,8 @@ class Interrupted(KeyboardInterrupt):
 def _handler(signum: int, frame: object) -> None:
     global _pending
     _pending = int(signum)
-    raise Interrupted(signum)
+    if _shield_depth == 0:
+        raise Interrupted(signum)
 
 
 def install() -> bool:
@@ -94,3 +104,88 @@ def converting() -> Iterator[None]:
             raise Interrupted(_pending) from exc
         raise
     check()
+
+
+@contextlib.contextmanager
+def shielded() -> Iterator[None]:
+    """Record SIGINT/SIGTERM without raising while the block runs (a file being saved).
+
+    A signal that arrives in the block is raised as :class:`Interrupted` when
+    the block ends, so the save completes first. A signal received before the
+    block (the one whose handler is saving) is not raised again here.
+    """
+    global _shield_depth
+    before = _pending
+    _shield_depth += 1
+    try:
+        yield
+    finally:
+        _shield_depth -= 1
+    if _shield_depth == 0 and _pending is not None and before is None:
+        raise Interrupted(_pending)
+
+
+#: the CasADi message printed when a signal interrupts one of its solvers
+_CASADI_INTERRUPT = 'WARNING("KeyboardInterruptException")'
+_CASADI_PREFIX = "CasADi - "
+
+
+class _CasadiFilter:
+    """A text stream that forwards everything but CasADi's interrupt warning.
+
+    CasADi writes its messages in pieces (``"CasADi - "``, the date, ...), so a
+    write that starts a CasADi message is held until its line is complete; the
+    line is dropped if it is the interrupt warning and a signal was received.
+    """
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+        self._held = ""
+
+    def write(self, text: str) -> int:
+        self._held += text
+        while self._held:
+            if self._held.startswith(_CASADI_PREFIX) or _CASADI_PREFIX.startswith(self._held):
+                line, newline, rest = self._held.partition("\n")
+                if not newline:  # the rest of the CasADi line is still to come
+                    break
+                self._held = rest
+                if not (_pending is not None and _CASADI_INTERRUPT in line):
+                    self._stream.write(line + newline)
+            else:
+                self._stream.write(self._held)
+                self._held = ""
+        return len(text)
+
+    def release(self) -> None:
+        """Write out a held partial line."""
+        if self._held:
+            self._stream.write(self._held)
+            self._held = ""
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def quiet_casadi() -> Iterator[None]:
+    """Drop CasADi's ``KeyboardInterruptException`` warning from ``sys.stderr`` in the block.
+
+    Only that warning, and only once a signal was received: every other line,
+    CasADi's included, passes unchanged.
+    """
+    stream = sys.stderr
+    if isinstance(stream, _CasadiFilter) or stream is None:
+        yield
+        return
+    filt = _CasadiFilter(stream)
+    sys.stderr = filt
+    try:
+        yield
+    finally:
+        if sys.stderr is filt:
+            sys.stderr = stream
+        filt.release()
