@@ -20,6 +20,7 @@ from edubot_opt.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_common_options,
+    finite_float,
     model_from_args,
     model_json,
     one_line,
@@ -110,9 +111,9 @@ def add_control_parser(subparsers, add_common=add_common_options) -> argparse.Ar
     )
     cp.add_argument("--gait", choices=("dominant",), default="dominant",
                     help="gait to control: dominant (the soft k1 leg lands first; default)")
-    cp.add_argument("--energy", type=float, default=None, metavar="E",
-                    help="conservative model: energy of the gait in J (default E0 = M g l0 + "
-                    "M 0.59^2/2)")
+    cp.add_argument("--energy", type=finite_float, default=None, metavar="E",
+                    help="conservative model: energy of the gait in J, above M g l0 (the "
+                    "potential energy at a level touchdown; default E0 = M g l0 + M 0.59^2/2)")
     cp.add_argument("--method", choices=("lqr", "place"), default="lqr",
                     help="lqr: control.dlqr with Q = q I, R = r I (default); place: "
                     "control.place with --poles")
@@ -121,8 +122,9 @@ def add_control_parser(subparsers, add_common=add_common_options) -> argparse.Ar
     cp.add_argument("--r", dest="r_weight", type=positive_float, default=1.0, metavar="R",
                     help="LQR input weight (R = r I; default 1)")
     cp.add_argument("--poles", type=_poles_arg, default=None, metavar="P1,P2",
-                    help="closed-loop poles for --method place (one per design coordinate; "
-                    "negative values need '=', e.g. --poles=-0.2,0.1)")
+                    help="closed-loop poles for --method place, which needs them (one per "
+                    "design coordinate; negative values need '=', e.g. --poles=-0.2,0.1); "
+                    "refused with --method lqr")
     cp.add_argument("--returns", type=int, default=40, metavar="N",
                     help="half-strides simulated open and closed loop (default 40)")
     cp.add_argument("--perturbation", type=positive_float, default=1e-3, metavar="D",
@@ -224,10 +226,20 @@ def control_main(args: argparse.Namespace) -> int:
         raise OptionError(f"--returns {args.returns} is invalid: must be an integer >= 1")
     if args.method == "place" and args.poles is None:
         raise OptionError("--method place needs --poles P1,P2")
+    if args.poles is not None and args.method != "place":
+        raise OptionError("--poles is for --method place; --method lqr (the default) designs "
+                          "the gain from --q and --r")
     if args.energy is not None and args.model != "conservative":
         raise ParameterError("--energy needs --model conservative")
     setup = model_from_args(args)
     require_edubot(setup, "control")
+    if args.energy is not None:
+        v = setup.params
+        lowest = v["M"] * v["g"] * v["l0"]  # a touchdown has h >= l0 and a falling body
+        if not args.energy > lowest:
+            raise ParameterError(f"--energy {args.energy:g} J is invalid: a gait needs an "
+                                 f"energy above M g l0 = {lowest:.6g} J (the potential energy "
+                                 "at a level touchdown)")
     system = edubot_control_model(args.model, args.small_angle, args.liftoff)
     p = system.param_vector(setup.params)
     try:

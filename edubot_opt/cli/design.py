@@ -23,7 +23,7 @@ from edubot_opt.cli.common import (
     require_edubot,
     units_json,
 )
-from edubot_opt.core.errors import OptionError
+from edubot_opt.core.errors import OptionError, ParameterError
 from edubot_opt.study.design import OBJECTIVES, DesignOptions, DesignProblem, optimize_design
 
 __all__ = ["add_parser", "add_design_parser", "design_main", "DEFAULT_BOUNDS",
@@ -143,8 +143,19 @@ def design_main(args: argparse.Namespace) -> int:
                               f"({', '.join(free_names)})")
     free = {}
     for n in free_names:
-        system.parameter(n)  # ParameterError with the valid names
+        spec = system.parameter(n)  # ParameterError with the valid names
         v0 = setup.params[n]
+        if n in given:
+            # the library clips bounds to the valid range; a typed bound outside it is a
+            # mistake, refused before any work
+            for which, v in zip(("lower", "upper"), given[n], strict=True):
+                try:
+                    spec.validate(v)
+                except ParameterError:
+                    lo, hi = given[n]
+                    raise OptionError(f"--bounds {n}={lo:g}:{hi:g}: the {which} bound {v:g} is "
+                                      f"outside the valid range of {n} ({n} must be "
+                                      f"{spec.range_text()})") from None
         free[n] = given.get(n, DEFAULT_BOUNDS.get(n, (0.5 * v0, 2.0 * v0)))
     section = {"hd": args.hd} if args.hd is not None else {}
     data = np.array(args.data, float) if args.data else None

@@ -27,9 +27,12 @@ from edubot_opt.cli.common import (
     EXIT_OK,
     EXIT_STOPPED,
     EXIT_USAGE,
+    KIND_EMPTY,
     ModelSetup,
     add_common_options,
-    check_writable,
+    add_mkdir_option,
+    check_output,
+    check_plot_stem,
     error_line,
     finite_float,
     model_from_args,
@@ -40,6 +43,7 @@ from edubot_opt.cli.common import (
     units_json,
 )
 from edubot_opt.cli.fixed_point import UNITS, gait_names, solve_named_gait
+from edubot_opt.core import signals
 from edubot_opt.core.errors import (
     EdubotOptError,
     GaitNotFoundError,
@@ -59,7 +63,10 @@ exit codes:
   2  usage error: bad option, parameter name, range or --out file (one line on stderr)
   3  no gait was found over the range
   4  some branch stalled or is not resolved (numerical; see its message)
-  130  interrupted (Ctrl-C): what was computed is saved in --out (re-run to resume)"""
+  130  interrupted (Ctrl-C, SIGINT): what was computed is saved in --out (re-run to
+       resume); --out is rewritten after every half of a family and every seed
+       value, so a run that is killed loses at most the half being continued
+  143  terminated (SIGTERM): as for 130"""
 
 #: factories ``factory(setup, lo, hi) -> SeedProvider | None`` called for every diagram
 _EXTRA_PROVIDERS: list[Callable] = []
@@ -167,6 +174,7 @@ def add_parser(sub) -> None:
     dp.add_argument("--coordinate", default=None, metavar="STATE",
                     help="touchdown state plotted by --plot (default: th for EduBot, else "
                     "the last state)")
+    add_mkdir_option(dp)
     add_common_options(dp)
     dp.set_defaults(handler=cmd_diagram)
 
@@ -256,11 +264,14 @@ def cmd_diagram(args: argparse.Namespace) -> int:
                              max_branches=args.max_branches,
                              continuation=ContinuationOptions(max_points=max(args.max_points,
                                                                              2)))
-    if args.out:
-        check_writable(args.out, "--out", create=False)
-    if args.plot:
-        check_writable(f"{args.plot}_diagram.png", "--plot", create=True)
-    previous = _load_previous(args.out, setup, param, lo, hi) if args.out else None
+    if args.out is not None:
+        check_output(args.out, "--out", create=args.mkdir,
+                     kinds=(KIND_EMPTY, "json:edubot_opt.diagram"), what="diagram file")
+    if args.plot is not None:
+        check_plot_stem(args.plot, ("diagram", "max_roll"), create=args.mkdir)
+    previous = None  # an empty --out (made by the user) starts a new diagram
+    if args.out is not None and os.path.exists(args.out) and os.path.getsize(args.out):
+        previous = _load_previous(args.out, setup, param, lo, hi)
     base = {**setup.params, param: lo}
     providers = [named_provider(setup, lo), settle_provider(setup, args.settle)]
     for factory in _EXTRA_PROVIDERS:
@@ -278,24 +289,37 @@ def cmd_diagram(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.set_description_str(text, refresh=True)
 
+    seen: dict = {}
+
     def save(d) -> None:
-        if args.out:
-            save_diagram(d, args.out, setup.system)
+        seen["diagram"] = d
+        if args.out is not None:
+            with signals.shielded():  # a signal waits until the file is written
+                save_diagram(d, args.out, setup.system)
 
     def resume(branch, to, opt, on_point):
         return resume_branch(branch, to=to, options=opt, on_point=on_point)
 
     t0 = time.perf_counter()
     try:
-        d = collect_diagram(setup.system, base, param, lo, hi, providers, options,
-                            previous=previous, resume=resume, progress=progress,
-                            on_change=save)
+        with signals.converting():  # a CasADi-mangled interrupt is an interrupt
+            d = collect_diagram(setup.system, base, param, lo, hi, providers, options,
+                                previous=previous, resume=resume, progress=progress,
+                                on_change=save)
+    except KeyboardInterrupt:
+        # collect_diagram saves on an interrupt it sees; one that reached it as another
+        # exception (converted above) has not been saved yet
+        d = seen.get("diagram")
+        if d is not None and d.status is not DiagramStatus.INTERRUPTED:
+            d.status, d.message = DiagramStatus.INTERRUPTED, "interrupted by the user"
+            save(d)
+        raise
     finally:
         if bar is not None:
             bar.close()
     problems: list[str] = []
     saved = None
-    if args.out:
+    if args.out is not None:
         try:
             save(d)
             saved = args.out

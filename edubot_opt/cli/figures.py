@@ -10,6 +10,8 @@ from edubot_opt.cli.common import (
     EXIT_INCOMPLETE,
     EXIT_OK,
     add_common_options,
+    add_mkdir_option,
+    check_folder,
     model_from_args,
     model_json,
     print_json,
@@ -26,7 +28,9 @@ exit codes:
   {EXIT_INCOMPLETE}  incomplete: a figure or the Table 1 comparison was skipped, or a claim's
      verdict could not be computed (its input is missing); the rest is still
      written and the gaps are printed (and in the notes of summary.md)
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C, SIGINT); the full run's diagram (DIR/diagram_k1.json)
+       keeps what was computed and a re-run resumes it
+  143  terminated (SIGTERM); as for 130"""
 
 #: evidence of an ``undetermined`` claim whose input is missing (an error upstream),
 #: as opposed to a genuine undetermined verdict (neutral stability, mixed trend)
@@ -52,7 +56,10 @@ def add_parser(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     fp.add_argument("--out", default="figures", metavar="DIR",
-                    help="output directory (default: ./figures)")
+                    help="output directory (default: ./figures), created if missing; its "
+                    "parent must exist (or --mkdir) and DIR must take files, checked before "
+                    "any work")
+    add_mkdir_option(fp)
     fp.add_argument("--quick", action="store_true", help="coarser grids, no continuation")
     add_common_options(
         fp, preset_default="edubot-paper",
@@ -92,9 +99,8 @@ def cmd_figures(args: argparse.Namespace) -> int:
     if args.small_angle or args.liftoff != "rest_length":
         raise OptionError("figures uses the nonlinear model with rest-length liftoff (the "
                           "paper's); --small-angle and --liftoff unilateral are not supported")
+    check_folder(args.out, "--out", create=args.mkdir)  # OptionError before any work
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise OptionError(f"--out {args.out!r} exists and is not a directory")
     # the preset's name keeps its provenance in summary.md; --set passes the resolved values
     preset = dict(setup.params) if setup.overrides else setup.preset.name
     log = None if args.json else (lambda line: print(line, file=sys.stderr, flush=True))

@@ -20,10 +20,13 @@ import numpy as np
 from edubot_opt.cli.common import (
     EXIT_OK,
     EXIT_STOPPED,
+    EXIT_USAGE,
     PROG,
     ModelSetup,
     add_common_options,
+    add_mkdir_option,
     check_report_path,
+    error_line,
     model_from_args,
     model_json,
     one_line,
@@ -34,6 +37,7 @@ from edubot_opt.cli.common import (
     units_json,
 )
 from edubot_opt.cli.simulate import _init_state, _start, spring_role
+from edubot_opt.core import signals
 from edubot_opt.core.errors import (
     GaitError,
     GaitNotFoundError,
@@ -56,7 +60,9 @@ exit codes:
      --sequence whose half-strides differ from --period (one line on stderr)
   3  a requested gait was not found or is inadmissible, or --settle found no period
      (the failure and its evidence are still printed, and written to --report)
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C, SIGINT), whichever solver ran; no --report is
+       written (a report of part of the request would look complete)
+  143  terminated (SIGTERM); as for 130"""
 
 #: --settle: half-strides simulated, and the largest period tried
 SETTLE_TOUCHDOWNS, MAX_PERIOD = 400, 8
@@ -191,8 +197,10 @@ def add_parser(sub) -> None:
     )
     fp.add_argument(
         "--report", default=None, metavar="FILE.md",
-        help="write the Markdown stability report to FILE.md (atomically)",
+        help="write the Markdown stability report to FILE.md (atomically; checked before "
+        "any work: its folder must exist and take files, an existing FILE.md must be text)",
     )
+    add_mkdir_option(fp)
     add_common_options(fp)
     fp.set_defaults(handler=cmd_fixed_point)
 
@@ -508,8 +516,8 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
             from edubot_opt_problems.edubot import check_gait_word
 
             check_gait_word(setup.system, gaits[0], args.sequence)  # GaitError: exit 2
-    if args.report:
-        check_report_path(args.report)
+    if args.report is not None:
+        check_report_path(args.report, create=args.mkdir)
 
     verbose = not args.json and sys.stderr.isatty()
 
@@ -523,7 +531,8 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
     else:
         runs = [_solve(setup, g, energy, args.sequence, tell, seed) for g in gaits]
 
-    if args.report:
+    problems: list[str] = []
+    if args.report is not None:
         name = setup.system.name
         if len(runs) == 1:
             text = _gait_report(setup, runs[0], f"Stability report: {runs[0].gait} gait, {name}")
@@ -534,7 +543,11 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
                 parts += [("#" + ln) if ln.startswith("#") else ln for ln in sub.splitlines()]
                 parts.append("")
             text = "\n".join(parts)
-        write_text_atomic(args.report, text if text.endswith("\n") else text + "\n")
+        try:
+            with signals.shielded():
+                write_text_atomic(args.report, text if text.endswith("\n") else text + "\n")
+        except OSError as exc:  # the summary below is printed all the same
+            problems.append(f"cannot write --report {args.report}: {exc}")
 
     if args.json:
         objs = [_gait_json(setup, r) for r in runs]
@@ -543,7 +556,7 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
         else:
             out = {"gaits": objs, "success": all(o["success"] for o in objs),
                    "message": "; ".join(f"{o['gait']}: {o['message']}" for o in objs)}
-        out["report"] = args.report
+        out["report"] = None if problems else args.report
         print_json("fixed_point", out, units_json(setup.system, UNITS))
     else:
         for line in params_lines(setup):
@@ -554,6 +567,10 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
             print(f"energy  {energy:.10g} J" + ("" if args.energy is not None else default))
         for run in runs:
             _print_gait(run, setup.params)
-        if args.report:
+        if args.report is not None and not problems:
             print(f"report  {args.report}")
+    for problem in problems:
+        error_line(problem)
+    if problems:
+        return EXIT_USAGE
     return EXIT_OK if all(r.found for r in runs) else EXIT_STOPPED

@@ -571,8 +571,10 @@ def design_controller(
 class ClosedLoopStatus(str, Enum):
     """How a closed- (or open-) loop simulation ended."""
 
-    CONVERGED = "converged"          #: the last distance is within ``tol``
-    NOT_CONVERGED = "not_converged"  #: all returns done, the last distance above ``tol``
+    #: the distances shrank as the linearised loop predicts (see :func:`closed_loop_simulation`)
+    CONVERGED = "converged"
+    #: all returns done, but the distances did not follow a predicted contraction
+    NOT_CONVERGED = "not_converged"
     DIVERGED = "diverged"            #: the distance exceeded ``diverged``
     NO_RETURN = "no_return"          #: the trajectory did not return to the section
 
@@ -603,6 +605,10 @@ class ClosedLoopResult:
         Geometric mean contraction per return over the run (``nan`` if undefined).
     elapsed
         Wall-clock seconds.
+    predicted
+        ``|q_k - q*|`` of the linearised loop from the same start, ``k = 0 .. n``.
+    predicted_rate
+        Spectral radius of the linearised loop (its non-trivial multipliers).
     """
 
     q: np.ndarray
@@ -616,6 +622,8 @@ class ClosedLoopResult:
     saturated: int
     rate: float
     elapsed: float
+    predicted: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    predicted_rate: float = math.nan
 
     @property
     def success(self) -> bool:
@@ -644,7 +652,37 @@ class ClosedLoopResult:
             "saturated": self.saturated,
             "max_energy_error": float(np.max(self.energy_error)) if len(self.energy_error)
             else None,
+            "predicted_distances": [float(v) for v in self.predicted],
+            "predicted_rate": None if math.isnan(self.predicted_rate)
+            else float(self.predicted_rate),
         }
+
+
+#: factor by which the simulated distances may exceed the linearised loop's prediction
+#: (:func:`closed_loop_simulation`): measured within 2 % for EduBot at a perturbation of
+#: 1e-3 (the quadratic terms scale with it, so 1.5 leaves room for ~25 times larger ones),
+#: while a loop contracting at a rate r above the predicted one exceeds it after
+#: log(1.5)/log(r/rho) returns (40 returns for 1 % slower)
+PREDICTION_SLACK = 1.5
+
+
+def _predicted(lin: Linearization, controller: Controller | None, q0: np.ndarray,
+               returns: int) -> tuple[np.ndarray, float]:
+    """Distances of the linearised loop from ``q0`` and its spectral radius.
+
+    In the design coordinates ``xi = V^T (q - q*)`` (the energy level of a
+    conservative gait), where the loop is ``A_r - B_r K_r`` (``A_r`` open loop).
+    """
+    V = lin.basis
+    A = lin.A_reduced if controller is None else (lin.A_reduced
+                                                  - lin.B_reduced @ controller.K_reduced)
+    x = V.T @ (q0 - lin.q_star)
+    out = [float(np.linalg.norm(V @ x))]
+    for _ in range(returns):
+        x = A @ x
+        out.append(float(np.linalg.norm(V @ x)))
+    rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    return np.array(out), rho
 
 
 def closed_loop_simulation(
@@ -658,6 +696,7 @@ def closed_loop_simulation(
     diverged: float = 0.1,
     options: SimOptions | None = None,
     policy: Callable[[np.ndarray], np.ndarray] | None = None,
+    slack: float = PREDICTION_SLACK,
 ) -> ClosedLoopResult:
     """Simulate return after return with the inputs set from the section state.
 
@@ -679,20 +718,35 @@ def closed_loop_simulation(
     u_bounds
         Inputs are clipped to this interval (the factors must stay positive).
     tol
-        The run has converged when the last distance is ``<= tol``.
+        Accuracy floor of the distances (the gait's fixed point and the simulation
+        are accurate to about 1e-10): below it a distance counts as zero.
     diverged
         Stop with ``DIVERGED`` when the distance exceeds this.
     options
         Simulator options (default: rtol 1e-12).
     policy
-        Optional ``q -> u`` replacing the controller's linear law.
+        Optional ``q -> u`` replacing the controller's linear law (the prediction
+        stays that of ``controller``, so a policy that does worse fails).
+    slack
+        Factor by which a distance may exceed the prediction (:data:`PREDICTION_SLACK`).
 
     Returns
     -------
     ClosedLoopResult
+        ``CONVERGED`` when the run confirms the linear design: the linearised loop
+        contracts (spectral radius below 1), every simulated distance
+        ``d_k <= slack * p_k + tol`` with ``p_k`` the linearised loop's distance from
+        the same start, and ``d_n < d_0``. The criterion follows from the method:
+        near the gait the return map is its linearisation up to quadratic terms,
+        so the nonlinear distances track the predicted ones; a fixed threshold would
+        depend on the perturbation and the number of returns instead.
     """
     if not (isinstance(returns, int) and returns >= 1):
         raise OptionError(f"returns = {returns!r} is invalid: must be an integer >= 1")
+    if not (math.isfinite(slack) and slack >= 1.0):
+        raise OptionError(f"slack = {slack!r} is invalid: must be a finite number >= 1")
+    if not (math.isfinite(tol) and tol >= 0.0):
+        raise OptionError(f"tol = {tol!r} is invalid: must be a finite number >= 0")
     lo, hi = (float(b) for b in u_bounds)
     if not (0 < lo < hi and math.isfinite(hi)):
         raise OptionError(f"u_bounds = {u_bounds!r} is invalid: need 0 < lower < upper < inf")
@@ -727,18 +781,35 @@ def closed_loop_simulation(
     dist = np.linalg.norm(Q - lin.q_star, axis=1)
     eerr = (np.abs([lin.energy_at(x) - lin.energy_value for x in Q]) if lin.on_energy_level
             else np.zeros(0))
+    pred, rho = _predicted(lin, controller, np.asarray(q0, float).ravel(), len(dist) - 1)
     if status is None:
-        if dist[-1] <= tol:
-            status = ClosedLoopStatus.CONVERGED
-            msg = f"converged: distance {dist[-1]:.3g} <= {tol:g} after {returns} returns"
-        else:
+        loop = "open" if controller is None else "closed"
+        excess = dist - (slack * pred + tol)
+        k = int(np.argmax(excess))
+        if not rho < 1.0:
             status = ClosedLoopStatus.NOT_CONVERGED
-            msg = f"distance {dist[-1]:.3g} > {tol:g} after {returns} returns"
+            msg = (f"the linearised {loop} loop does not contract (spectral radius {rho:.4g} "
+                   f">= 1); distance {dist[0]:.3g} -> {dist[-1]:.3g} in {returns} returns")
+        elif excess[k] > 0:
+            status = ClosedLoopStatus.NOT_CONVERGED
+            msg = (f"return {k}: distance {dist[k]:.3g} exceeds {slack:g} x the predicted "
+                   f"{pred[k]:.3g} (+ {tol:g}): the {loop} loop contracts more slowly than its "
+                   f"multipliers (spectral radius {rho:.4g}) predict")
+        elif not dist[-1] < dist[0]:
+            status = ClosedLoopStatus.NOT_CONVERGED
+            msg = (f"distance {dist[0]:.3g} -> {dist[-1]:.3g} in {returns} returns: no net "
+                   "contraction")
+        else:
+            status = ClosedLoopStatus.CONVERGED
+            msg = (f"converged: distance {dist[0]:.3g} -> {dist[-1]:.3g} in {returns} returns, "
+                   f"within {slack:g} x the linearised {loop} loop's {pred[-1]:.3g} (spectral "
+                   f"radius {rho:.4g}; + {tol:g} accuracy floor) at every return")
     n = len(dist) - 1
     rate = (float((dist[-1] / dist[0]) ** (1.0 / n)) if n > 0 and dist[0] > 0 and dist[-1] > 0
             else math.nan)
     return ClosedLoopResult(
         q=Q, u=np.array(us).reshape(-1, len(lin.inputs)), distances=dist, energy_error=eerr,
         sequences=tuple(seqs), status=status, message=msg, closed_loop=controller is not None,
-        saturated=sat, rate=rate, elapsed=time.perf_counter() - t0,
+        saturated=sat, rate=rate, elapsed=time.perf_counter() - t0, predicted=pred,
+        predicted_rate=rho,
     )
