@@ -12,7 +12,10 @@ subprocess starts through a small bootstrap that wraps the named function (for
 example ``"edubot_opt.orbit.solve:GaitSolver.solve"``) so that every call
 appends a line to a file in the run's folder before it runs; :class:`HookCalled`
 waits for the n-th line. A signal sent then arrives while the function (an
-IPOPT solve, a simulation, a save) is running.
+IPOPT solve, a simulation, a save) is running. ``"module:qualname@0.2"`` also
+pauses 0.2 s in every call before the function runs, which makes a tiny
+problem last long enough to be hit at a chosen point (the pause runs inside
+whatever the caller holds, e.g. a save's signal shield).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import functools, importlib, os, sys
 hooks = [h for h in os.environ.get("EDUBOT_FAULT_HOOKS", "").split(";") if h]
 folder = os.environ.get("EDUBOT_FAULT_DIR", ".")
 for i, spec in enumerate(hooks):
+    spec, _, pause = spec.partition("@")
     mod_name, _, qual = spec.partition(":")
     owner = importlib.import_module(mod_name)
     *path, attr = qual.split(".")
@@ -43,9 +47,12 @@ for i, spec in enumerate(hooks):
     original = getattr(owner, attr)
     log = os.path.join(folder, f"hook{i}.log")
 
-    def wrapped(*a, __f=original, __log=log, **k):
+    def wrapped(*a, __f=original, __log=log, __pause=float(pause or 0), **k):
         with open(__log, "a") as fh:
             fh.write("call\n")
+        if __pause:
+            import time
+            time.sleep(__pause)
         return __f(*a, **k)
 
     functools.update_wrapper(wrapped, original)
