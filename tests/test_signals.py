@@ -182,6 +182,7 @@ def test_continue_signal_during_a_save_still_writes_a_whole_file(tmp_path):
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
 
 
+@pytest.mark.slow  # 8 s; the fast set hits IPOPT in fixed-point --gait both
 def test_continue_interrupted_while_ipopt_runs_edubot(tmp_path):
     """SIGINT inside an EduBot corrector solve (IPOPT) saves the branch, exit 130."""
     out = tmp_path / "b.json"
