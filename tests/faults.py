@@ -60,7 +60,8 @@ for i, spec in enumerate(hooks):
         wrapped = staticmethod(wrapped)
     setattr(owner, attr, wrapped)
 from edubot_opt.cli.main import main
-sys.exit(main(sys.argv[1:]))
+sys.argv[0] = "edubot-opt"
+sys.exit(main())  # as the installed script calls it
 """
 
 

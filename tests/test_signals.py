@@ -79,6 +79,20 @@ def test_converting_turns_a_mangled_interrupt_into_interrupted(handlers):
     assert isinstance(info.value.__cause__, SystemError)
 
 
+def test_after_the_command_signals_are_ignored(handlers):
+    assert signals.settle()
+    os.kill(os.getpid(), signal.SIGINT)  # no KeyboardInterrupt: the process is exiting
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+
+
+def test_main_called_from_python_restores_the_handlers(capsys):
+    from edubot_opt.cli.main import main
+
+    before = signal.getsignal(signal.SIGINT)
+    assert main(["--version"]) == 0
+    assert signal.getsignal(signal.SIGINT) is before
+
+
 def test_casadi_interrupt_warning_is_dropped_only_after_a_signal():
     pieces = ["CasADi - ", "2026", "-12-18 16:41:07", ' WARNING("', "KeyboardInterruptException",
               '") [', ".../casadi/interfaces/ipopt/ipopt_nlp.cpp:132", "]\n"]
@@ -145,6 +159,14 @@ def test_continue_saves_every_point_on_a_signal(tmp_path, sig):
     assert f"saved {len(b.points)} points" in r.stderr
 
 
+def test_continue_interrupted_in_the_first_step_keeps_the_start_point(tmp_path):
+    out = tmp_path / "b.json"
+    r = run_cli([*BALL, "--out", str(out)], HookCalled(0, 1), signal.SIGINT,
+                hooks=[CORRECT + "@0.3"], delay=0.1)
+    assert r.marker_reached and r.code == 130, r
+    assert _points(out) == 1
+
+
 def test_continue_killed_loses_at_most_the_points_since_the_checkpoint(tmp_path):
     from edubot_opt.io.persistence import load_branch
 
@@ -191,6 +213,55 @@ def test_continue_interrupted_while_ipopt_runs_edubot(tmp_path):
     assert r.marker_reached and r.code == 130, r
     _clean(r.stderr)
     assert _points(out) >= 3
+
+
+@pytest.fixture
+def mangled(monkeypatch, handlers):
+    """The corrector's ``n``-th call receives SIGINT and raises CasADi's SystemError."""
+    from edubot_opt.continuation.step import Corrector
+
+    real = Corrector.correct
+    calls = [0]
+
+    def arm(n: int) -> None:
+        def correct(self, *a, **k):
+            calls[0] += 1
+            if calls[0] == n:
+                with signals.shielded():
+                    os.kill(os.getpid(), signal.SIGINT)
+                raise SystemError("<built-in method __array__ of DM object> returned a "
+                                  "result with an exception set")
+            return real(self, *a, **k)
+
+        monkeypatch.setattr(Corrector, "correct", correct)
+
+    return arm
+
+
+def test_continue_saves_when_casadi_mangles_the_interrupt(tmp_path, capsys, mangled):
+    from edubot_opt.cli.main import main
+    from edubot_opt.io.persistence import load_branch
+
+    mangled(6)
+    out = tmp_path / "b.json"
+    assert main([*BALL, "--out", str(out), "--checkpoint-every", "0"]) == 130
+    b = load_branch(out)
+    assert b.status.value == "interrupted" and len(b.points) == 6  # start + 5 steps
+    _clean(capsys.readouterr().err)
+
+
+def test_diagram_saves_when_casadi_mangles_the_interrupt(tmp_path, capsys, mangled):
+    from edubot_opt.cli.main import main
+    from edubot_opt.io.diagram_file import load_diagram
+
+    mangled(25)
+    out = tmp_path / "d.json"
+    assert main(["diagram", "--model", "bouncing_ball", "--param", "A", "--from", "0.3",
+                 "--to", "0.6", "--samples", "2", "--settle", "3", "--max-points", "60",
+                 "--out", str(out)]) == 130
+    d = load_diagram(out)
+    assert d.status.value == "interrupted" and d.branches
+    _clean(capsys.readouterr().err)
 
 
 # ------------------------------------------------------------------ other commands

@@ -527,7 +527,8 @@ def cmd_continue(args: argparse.Namespace) -> int:
                                        progress=progress, on_point=on_point)
             else:
                 branch = engine.continue_gait(sol, param, to=args.to, options=options,
-                                              progress=progress, on_point=on_point)
+                                              progress=progress, on_point=on_point,
+                                              on_start=lambda b: holder.update(branch=b))
     except _StopBranch:
         branch = holder["branch"]
         fold = [s for s in branch.special_points if s.type == "fold"][-1]

@@ -49,7 +49,8 @@ exit codes:
   0  the closed loop is stable and converged in the simulation
   2  usage error (one line on stderr)
   4  the gait was not found, or the closed loop did not converge
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C, SIGINT)
+  143  terminated (SIGTERM)"""
 
 #: units of the control quantities in ``--json`` (beside states and parameters)
 UNITS = {"u1": "", "u2": "", "energy_value": "J", "period": "s", "timings": "s"}

@@ -34,7 +34,8 @@ exit codes:
   0  optimum found and verified
   2  usage error (one line on stderr)
   4  infeasible, not converged, or the verification failed
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C, SIGINT)
+  143  terminated (SIGTERM)"""
 
 #: units of the design quantities in ``--json`` (beside states and parameters)
 UNITS = {"objective": "rad (max-roll) or the fit's squared units", "max_roll": "rad",

@@ -98,10 +98,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``edubot-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    """Run ``edubot-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    Without ``argv`` this is the program (the ``edubot-opt`` script, ``python -m
+    edubot_opt``): once the command has ended, SIGINT and SIGTERM are only recorded,
+    so a repeated Ctrl-C cannot turn the exit into a traceback. With ``argv`` (a call
+    from Python) the previous signal handlers are restored on return.
+    """
+    program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     signals.clear()
-    signals.install()
+    previous = signals.install()
+    try:
+        return _run(argv)
+    finally:
+        if program:
+            signals.settle()
+        else:
+            signals.restore(previous)
+
+
+def _run(argv: list[str]) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(glue_negative_values(argv))
@@ -114,9 +131,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         error_line(exc)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
-        code = exc.exit_code if isinstance(exc, signals.Interrupted) else EXIT_INTERRUPTED
-        name = "terminated" if code == EXIT_TERMINATED else "interrupted"
-        print(f"{PROG}: {name}", file=sys.stderr)
+        with signals.shielded():  # a second Ctrl-C must not cut the line below short
+            code = exc.exit_code if isinstance(exc, signals.Interrupted) else EXIT_INTERRUPTED
+            name = "terminated" if code == EXIT_TERMINATED else "interrupted"
+            print(f"{PROG}: {name}", file=sys.stderr)
         return code
     except BrokenPipeError:
         # the reader of stdout went away (``edubot-opt ... | head``): no traceback, and

@@ -36,7 +36,8 @@ exit codes:
   3  the simulation stopped early for a physical reason: roll-over, body on the
      ground, Zeno behaviour, time limit or event budget (the status is printed)
   4  the ODE solver failed (numerical, not physical)
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C, SIGINT)
+  143  terminated (SIGTERM)"""
 
 _INIT_TEXT = ("TH,HD,THD (EduBot: roll angle in rad, vertical rate in m/s, roll rate in rad/s; "
               "other models: the section chart coordinates, comma-separated)")

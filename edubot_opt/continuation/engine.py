@@ -337,6 +337,7 @@ def continue_gait(
     progress: Callable[[float], None] | None = None,
     branch: Branch | None = None,
     on_point: Callable[[Branch], None] | None = None,
+    on_start: Callable[[Branch], None] | None = None,
 ) -> Branch:
     """Continue a solved gait in parameter ``param`` towards ``to``.
 
@@ -357,6 +358,9 @@ def continue_gait(
         A branch to append to (resume); its last point must be ``solution``'s.
     on_point
         Called with the branch after every accepted point (e.g. to save it).
+    on_start
+        Called once with the branch before the first step (its start point in), so a
+        caller holds what was computed even if the first step is interrupted.
 
     Returns
     -------
@@ -364,6 +368,8 @@ def continue_gait(
         ``status`` (:class:`BranchStatus`) and ``message`` say how it ended.
     """
     run = _Run(solution, param, to, options or ContinuationOptions(), branch, progress, on_point)
+    if on_start is not None:
+        on_start(run.branch)
     while not run.done and len(run.branch.points) < run.opt.max_points:
         # a signal IPOPT swallowed in the last step's corrector ends the run here
         signals.check()

@@ -24,8 +24,8 @@ import sys
 import threading
 from collections.abc import Iterator
 
-__all__ = ["Interrupted", "install", "pending", "check", "clear", "converting", "shielded",
-           "quiet_casadi"]
+__all__ = ["Interrupted", "install", "restore", "settle", "pending", "check", "clear", "converting",
+           "shielded", "quiet_casadi"]
 
 #: the signals :func:`install` handles
 HANDLED = (signal.SIGINT, signal.SIGTERM)
@@ -58,16 +58,42 @@ def _handler(signum: int, frame: object) -> None:
         raise Interrupted(signum)
 
 
-def install() -> bool:
+def install() -> dict | None:
     """Install the recording handler for SIGINT and SIGTERM.
 
-    Returns False (and does nothing) outside the main thread, where Python cannot
-    install signal handlers.
+    Returns the handlers it replaced (for :func:`restore`), or None (and does
+    nothing) outside the main thread, where Python cannot install signal handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = {sig: signal.getsignal(sig) for sig in HANDLED}
+    for sig in HANDLED:
+        signal.signal(sig, _handler)
+    return previous
+
+
+def restore(previous: dict | None) -> None:
+    """Put back the handlers :func:`install` returned."""
+    if previous is None or threading.current_thread() is not threading.main_thread():
+        return
+    for sig, handler in previous.items():
+        if handler is not None:
+            signal.signal(sig, handler)
+
+
+def settle() -> bool:
+    """Ignore SIGINT and SIGTERM from now on (the command ended; the process exits).
+
+    A second Ctrl-C while the exit code is printed, or during the interpreter's
+    shutdown, then changes nothing: no traceback, and no death by the signal
+    (the interpreter resets Python-level handlers to the default action while it
+    shuts down, but keeps ``SIG_IGN``). :func:`install` re-arms the handler.
+    Returns False outside the main thread.
     """
     if threading.current_thread() is not threading.main_thread():
         return False
     for sig in HANDLED:
-        signal.signal(sig, _handler)
+        signal.signal(sig, signal.SIG_IGN)
     return True
 
 
