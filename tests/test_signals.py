@@ -273,6 +273,7 @@ def test_fixed_point_both_gaits_interrupted_in_the_second_solve():
     assert r.stdout == ""  # no summary of half the request
 
 
+@pytest.mark.slow  # a guard: this already worked before issue 12
 def test_simulate_terminated_during_the_simulation():
     r = run_cli(["simulate", "-n", "5000"], HookCalled(0, 1), signal.SIGTERM, delay=0.5,
                 hooks=["edubot_opt.sim.simulate:simulate"])
@@ -281,6 +282,7 @@ def test_simulate_terminated_during_the_simulation():
     assert r.stderr.strip().splitlines()[-1] == "edubot-opt: terminated"
 
 
+@pytest.mark.slow  # a guard: this already worked before issue 12
 def test_diagram_saves_on_sigterm(tmp_path):
     from edubot_opt.io.diagram_file import load_diagram
 

@@ -283,6 +283,16 @@ def _checkpoint(branch, path: str) -> None:
         branch.status, branch.message = status, message
 
 
+def _start_branch(engine, sol, param: str, mu0: float, to: float | None, options):
+    """The one-point branch of the start gait (no tangent: a resume takes the direction
+    of ``--to``)."""
+    from edubot_opt.continuation.step import make_point
+
+    branch = engine.new_branch(sol, param, to, options)
+    branch.points.append(make_point(sol, mu0, None, options))
+    return branch
+
+
 def _load_resume(path: str, setup: ModelSetup, param: str, energy: float | None):
     """The branch in ``--out`` to resume; usage errors name the mismatch."""
     import os
@@ -527,8 +537,7 @@ def cmd_continue(args: argparse.Namespace) -> int:
                                        progress=progress, on_point=on_point)
             else:
                 branch = engine.continue_gait(sol, param, to=args.to, options=options,
-                                              progress=progress, on_point=on_point,
-                                              on_start=lambda b: holder.update(branch=b))
+                                              progress=progress, on_point=on_point)
     except _StopBranch:
         branch = holder["branch"]
         fold = [s for s in branch.special_points if s.type == "fold"][-1]
@@ -536,13 +545,18 @@ def cmd_continue(args: argparse.Namespace) -> int:
         branch.message = (f"the branch folds at {param} = {fold.param:.10g} (stopped there; "
                           "--through-folds continues around it)")
     except KeyboardInterrupt as exc:
-        if args.out is not None and "branch" in holder:
+        if args.out is not None and "branch" not in holder:
+            # interrupted in the first step: the start point is what was computed
+            with signals.shielded():
+                holder["branch"] = _start_branch(engine, sol, param, mu0, args.to, options)
+        if args.out is not None:
             b = holder["branch"]
             how = "SIGTERM" if getattr(exc, "exit_code", 130) == 143 else "SIGINT (Ctrl-C)"
             b.status, b.message = "interrupted", f"interrupted by {how}"
             _save_branch(b, args.out)
-            print(f"{PROG}: saved {len(b.points)} points to {args.out} (status interrupted; "
-                  "--resume continues it)", file=sys.stderr, flush=True)
+            n = len(b.points)
+            print(f"{PROG}: saved {n} point{'s' if n != 1 else ''} to {args.out} (status "
+                  "interrupted; --resume continues it)", file=sys.stderr, flush=True)
         raise
     finally:
         if bar is not None:

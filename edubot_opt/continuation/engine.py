@@ -55,8 +55,8 @@ from edubot_opt.core.errors import ModelError
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver, ipopt_converged
 
 __all__ = ["ContinuationOptions", "BranchPoint", "SpecialPoint", "Branch", "BranchStatus",
-           "continue_gait", "reposed_words", "orbit_measures", "switch_period_doubling",
-           "SwitchResult"]
+           "continue_gait", "new_branch", "reposed_words", "orbit_measures",
+           "switch_period_doubling", "SwitchResult"]
 
 #: branch status of each end of a sequence change
 _END_STATUS = {
@@ -124,12 +124,9 @@ class _Run:
     # ------------------------------------------------------------- set-up
     def _open_branch(self, solution: GaitSolution, branch: Branch | None) -> Branch:
         """A new branch for ``solution``, or ``branch`` reopened for resuming."""
-        system, bvp, opt = solution.system, solution.bvp, self.opt
+        opt = self.opt
         if branch is None:
-            return Branch(system.name, self.param, system.param_dict(solution.params), opt,
-                          target=self.to, energy=solution.energy,
-                          transcription={"steps_per_node": bvp.options.steps_per_node,
-                                         "closing": bvp.options.closing})
+            return new_branch(solution, self.param, self.to, opt)
         branch.target = self.to
         branch.options = opt
         branch.special_points = [s for s in branch.special_points if s.type != "end"]
@@ -329,6 +326,20 @@ class _Run:
         return branch
 
 
+def new_branch(solution: GaitSolution, param: str, to: float | None,
+               options: ContinuationOptions) -> Branch:
+    """The empty branch :func:`continue_gait` starts from ``solution``.
+
+    Passed as ``branch=``, it receives the start point before the first step, so
+    a caller holding it keeps what was computed even if that step is interrupted.
+    """
+    system, bvp = solution.system, solution.bvp
+    return Branch(system.name, param, system.param_dict(solution.params), options, target=to,
+                  energy=solution.energy,
+                  transcription={"steps_per_node": bvp.options.steps_per_node,
+                                 "closing": bvp.options.closing})
+
+
 def continue_gait(
     solution: GaitSolution,
     param: str,
@@ -337,7 +348,6 @@ def continue_gait(
     progress: Callable[[float], None] | None = None,
     branch: Branch | None = None,
     on_point: Callable[[Branch], None] | None = None,
-    on_start: Callable[[Branch], None] | None = None,
 ) -> Branch:
     """Continue a solved gait in parameter ``param`` towards ``to``.
 
@@ -355,12 +365,10 @@ def continue_gait(
     progress
         Called with the current parameter value after every accepted point.
     branch
-        A branch to append to (resume); its last point must be ``solution``'s.
+        A branch to append to (resume); its last point must be ``solution``'s. An
+        empty one from :func:`new_branch` receives the start point.
     on_point
         Called with the branch after every accepted point (e.g. to save it).
-    on_start
-        Called once with the branch before the first step (its start point in), so a
-        caller holds what was computed even if the first step is interrupted.
 
     Returns
     -------
@@ -368,8 +376,6 @@ def continue_gait(
         ``status`` (:class:`BranchStatus`) and ``message`` say how it ended.
     """
     run = _Run(solution, param, to, options or ContinuationOptions(), branch, progress, on_point)
-    if on_start is not None:
-        on_start(run.branch)
     while not run.done and len(run.branch.points) < run.opt.max_points:
         # a signal IPOPT swallowed in the last step's corrector ends the run here
         signals.check()
