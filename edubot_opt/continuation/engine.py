@@ -50,12 +50,13 @@ from edubot_opt.continuation.step import (
     solution_at,
 )
 from edubot_opt.continuation.switching import SwitchResult, switch_period_doubling
+from edubot_opt.core import signals
 from edubot_opt.core.errors import ModelError
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver, ipopt_converged
 
 __all__ = ["ContinuationOptions", "BranchPoint", "SpecialPoint", "Branch", "BranchStatus",
-           "continue_gait", "reposed_words", "orbit_measures", "switch_period_doubling",
-           "SwitchResult"]
+           "continue_gait", "new_branch", "reposed_words", "orbit_measures",
+           "switch_period_doubling", "SwitchResult"]
 
 #: branch status of each end of a sequence change
 _END_STATUS = {
@@ -123,12 +124,9 @@ class _Run:
     # ------------------------------------------------------------- set-up
     def _open_branch(self, solution: GaitSolution, branch: Branch | None) -> Branch:
         """A new branch for ``solution``, or ``branch`` reopened for resuming."""
-        system, bvp, opt = solution.system, solution.bvp, self.opt
+        opt = self.opt
         if branch is None:
-            return Branch(system.name, self.param, system.param_dict(solution.params), opt,
-                          target=self.to, energy=solution.energy,
-                          transcription={"steps_per_node": bvp.options.steps_per_node,
-                                         "closing": bvp.options.closing})
+            return new_branch(solution, self.param, self.to, opt)
         branch.target = self.to
         branch.options = opt
         branch.special_points = [s for s in branch.special_points if s.type != "end"]
@@ -323,8 +321,23 @@ class _Run:
                                                       branch.points[-1], {"reason": "target"}))
         else:
             branch.status = BranchStatus.MAX_POINTS
-            branch.message = f"{self.opt.max_points} points"
+            n = self.opt.max_points
+            branch.message = f"{n} point{'s' if n != 1 else ''}"
         return branch
+
+
+def new_branch(solution: GaitSolution, param: str, to: float | None,
+               options: ContinuationOptions) -> Branch:
+    """The empty branch :func:`continue_gait` starts from ``solution``.
+
+    Passed as ``branch=``, it receives the start point before the first step, so
+    a caller holding it keeps what was computed even if that step is interrupted.
+    """
+    system, bvp = solution.system, solution.bvp
+    return Branch(system.name, param, system.param_dict(solution.params), options, target=to,
+                  energy=solution.energy,
+                  transcription={"steps_per_node": bvp.options.steps_per_node,
+                                 "closing": bvp.options.closing})
 
 
 def continue_gait(
@@ -352,7 +365,8 @@ def continue_gait(
     progress
         Called with the current parameter value after every accepted point.
     branch
-        A branch to append to (resume); its last point must be ``solution``'s.
+        A branch to append to (resume); its last point must be ``solution``'s. An
+        empty one from :func:`new_branch` receives the start point.
     on_point
         Called with the branch after every accepted point (e.g. to save it).
 
@@ -363,6 +377,8 @@ def continue_gait(
     """
     run = _Run(solution, param, to, options or ContinuationOptions(), branch, progress, on_point)
     while not run.done and len(run.branch.points) < run.opt.max_points:
+        # a signal IPOPT swallowed in the last step's corrector ends the run here
+        signals.check()
         if run.target_reached():
             break
         run.step()
