@@ -79,7 +79,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from edubot_opt.core.errors import OptionError
+from edubot_opt.core.errors import GaitNotFoundError, OptionError
 from edubot_opt.model.hybrid import HybridSystem, Parameter, StateVar, Symmetry
 from edubot_opt.model.presets import Preset, register_preset
 
@@ -182,7 +182,7 @@ def period_one_orbit(params: Mapping[str, float], branch: int = +1) -> np.ndarra
 
     Raises
     ------
-    ValueError
+    GaitNotFoundError
         Below the fold (``A < A_f``), where no period-one orbit exists.
     """
     if isinstance(branch, bool) or branch not in (1, -1):
@@ -190,7 +190,7 @@ def period_one_orbit(params: Mapping[str, float], branch: int = +1) -> np.ndarra
     g, A, omega, _ = _values(params)
     c = fold_amplitude(params) / A if A > 0 else math.inf
     if c > 1:
-        raise ValueError(f"no period-one orbit: A = {A:g} is below the fold A_f = "
+        raise GaitNotFoundError(f"no period-one orbit: A = {A:g} is below the fold A_f = "
                          f"{fold_amplitude(params):.10g}")
     return np.array([branch * math.acos(c), -g * math.pi / omega])
 
@@ -254,7 +254,7 @@ def pd_amplitude(params: Mapping[str, float], method: str = "closed") -> float:
     if method == "closed":
         return closed
     if method != "brentq":
-        raise ValueError(f"method must be 'closed' or 'brentq', got {method!r}")
+        raise OptionError(f"method must be 'closed' or 'brentq', got {method!r}")
     base = dict(params)
 
     def f(A: float) -> float:

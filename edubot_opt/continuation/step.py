@@ -78,6 +78,7 @@ class Corrector:
         pp = np.concatenate([base_P, w_pred, [mu_pred], t[:-1], [t[-1]]])
         x0 = np.append(w_pred, mu_pred)
         sol = self.nlp(x0=x0, p=pp, lbx=lbx, ubx=self.ubx, lbg=0, ubg=0)
+        signals.check()  # IPOPT may have swallowed a Ctrl-C
         x = np.asarray(sol["x"]).ravel()
         g = np.asarray(sol["g"]).ravel()[:-1]
         return x[:-1], float(x[-1]), g, self.nlp.stats()
