@@ -165,5 +165,5 @@ def test_an_edited_or_foreign_out_file_is_refused_untouched(swept, tmp_path, cap
     other = tmp_path / "branch.json"
     other.write_text('{"schema": "edubot_opt.branch"}')
     code, out, err = run(capsys, "sweep", *GRID, "--workers", "1", "--out", str(other))
-    assert_usage_error(code, out, err, "is not a readable netCDF sweep file")
+    assert_usage_error(code, out, err, "is an edubot_opt.branch file", "not a sweep file")
     assert other.read_text() == '{"schema": "edubot_opt.branch"}'

@@ -271,7 +271,7 @@ def _sweep_points_json(ds) -> list[dict]:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``edubot-opt sweep``: a named gait over a parameter grid."""
-    from edubot_opt.study.sweep import SweepOptions, run_sweep
+    from edubot_opt.study.sweep import SCHEMA, SweepOptions, run_sweep
 
     setup = model_from_args(args)
     require_edubot(setup, "sweep")
@@ -281,7 +281,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.out is not None:
         if not args.out.strip():
             raise OptionError("--out '' is invalid: give a file name such as map.nc")
-        check_writable(args.out, "--out", create=False)
+        # a branch, diagram or other file is never taken for a sweep to resume or replace
+        check_writable(args.out, "--out", create=False, kinds=("empty", f"netcdf:{SCHEMA}"),
+                       what="sweep file")
     _check_grid_size(setup, args)
     workers = _workers(args)
     if args.plot:
