@@ -33,8 +33,9 @@ EXIT_CODES_TEXT = """\
 exit codes:
   0  completed (the requested number of touchdowns was reached)
   2  usage error: bad option, parameter value or start state (one line on stderr)
-  3  the simulation stopped early for a physical reason: roll-over, body on the
-     ground, Zeno behaviour, time limit or event budget (the status is printed)
+  3  the simulation stopped early: roll-over, body on the ground, Zeno behaviour,
+     time limit or event budget (physical), or a work bound: step limit (the
+     parameters make the model stiff) or wall-clock limit (the status is printed)
   4  the ODE solver failed (numerical, not physical)
   130  interrupted (Ctrl-C, SIGINT)
   143  terminated (SIGTERM)"""
