@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import time
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -539,7 +540,8 @@ def _closeness(sol) -> tuple:
 
 
 def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = None,
-                sequence=None, search: bool = True, return_closest: bool = True, **kw):
+                sequence=None, search: bool = True, return_closest: bool = True,
+                time_limit: float | None = None, **kw):
     """Solve a named period-one gait of the EduBot model.
 
     Searches in order, stopping at the first solution that converged, is
@@ -578,6 +580,10 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
     return_closest
         When nothing is found: return the closest failed BVP attempt at
         ``params`` (``True``) or raise :class:`GaitNotFoundError` (``False``).
+    time_limit
+        Seconds after which steps 2 and 3 start no further solve or settled run
+        (``None``: no limit; each solve and simulation has its own work bound).
+        The seeds always run; a search cut short says so in its message.
     **kw
         Passed to :func:`edubot_opt.orbit.gaits.solve_gait` (``transcription=``,
         ``options=``).
@@ -658,6 +664,9 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
             "gaits are isolated (dampers and energy addition fix their energy)"
         )
     word = None if sequence is None else " ".join(check_gait_word(system, gait, sequence))
+    if time_limit is not None:
+        time_limit = check_number("edubot_gait", "time_limit", time_limit, lower=0.0)
+    deadline = None if time_limit is None else time.monotonic() + time_limit
     sol, attempts, failed = _seed_attempts(system, v, gait, energy, word, kw)
     if sol is not None:
         return sol
@@ -670,7 +679,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
                                   None, kw)[0]
 
         cont = continue_from_preset(system, v, gait, preset_gait, energy=energy,
-                                    energy_of=default_energy if conservative else None)
+                                    energy_of=default_energy if conservative else None,
+                                    deadline=deadline)
         if cont.success and gait_of_word(system, cont.solution.sequence) == gait:
             return replace(cont.solution, message=f"{cont.solution.message}; found by "
                                                   f"{cont.message}")
@@ -684,7 +694,8 @@ def edubot_gait(system: HybridSystem, params, gait: str, energy: float | None = 
             from edubot_opt.orbit.gaits import solve_gait
 
             grid = settle_grid(system, v, gait,
-                               lambda q: solve_gait(system, v, q, energy=energy, **kw))
+                               lambda q: solve_gait(system, v, q, energy=energy, **kw),
+                               deadline=deadline)
             if grid.success:
                 return replace(grid.solution, message=f"{grid.solution.message}; found by "
                                                       f"{grid.message}")

@@ -19,6 +19,7 @@ A gait's kind is the spring of its first landing (:func:`gait_of_word`).
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -128,7 +129,8 @@ class PresetContinuation:
 def continue_from_preset(system: HybridSystem, v: dict, gait: str, preset_gait,
                          energy: float | None = None, energy_of=None, ds: float = 0.1,
                          ds_min: float = 1e-3, ds_max: float = 0.25,
-                         max_steps: int = 40) -> PresetContinuation:
+                         max_steps: int = 40, deadline: float | None = None
+                         ) -> PresetContinuation:
     """Continue the ``gait`` of the nearest preset along a straight path to ``v``.
 
     :func:`~edubot_opt.continuation.continue_gait` continues in one named model
@@ -154,6 +156,9 @@ def continue_from_preset(system: HybridSystem, v: dict, gait: str, preset_gait,
         Conservative model: the requested energy and ``energy_of(values)``, the
         preset gait's; the energy is interpolated along the path like the
         parameters.
+    deadline
+        ``time.monotonic()`` value after which no further step is taken (the
+        search's time limit); the result then says where it stopped.
     """
     from edubot_opt.continuation.sequence import reposings
 
@@ -183,8 +188,12 @@ def continue_from_preset(system: HybridSystem, v: dict, gait: str, preset_gait,
         return cache[key]
 
     s, cur, steps, repostings, why = 0.0, start, 0, 0, ""
+    late = False
     while s < 1.0:
         if ds < ds_min or steps >= max_steps:
+            break
+        if deadline is not None and time.monotonic() > deadline:
+            late = True
             break
         s1 = min(1.0, s + ds)
         p1 = (1 - s1) * pa + s1 * pb
@@ -218,11 +227,13 @@ def continue_from_preset(system: HybridSystem, v: dict, gait: str, preset_gait,
     at = ", ".join(f"{n} = {x:.6g}" for n, x in zip(system.parameter_names,
                                                     (1 - s) * pa + s * pb, strict=True)
                    if abs(a[n] - v[n]) > 0)
-    stop = (f"step below {ds_min:g}" if ds < ds_min else f"{max_steps} solves")
+    stop = ("the search's time limit" if late else
+            f"step below {ds_min:g}" if ds < ds_min else f"{max_steps} solves")
     return PresetContinuation(
         False, ContinuationStatus.STOPPED,
         f"{where}: stopped at s = {s:.4g} ({at}; word {' '.join(cur.sequence)}) after {path}, "
-        f"{stop}; the next step: {why}", name, dist, s, cur, steps, repostings)
+        f"{stop}" + (f"; the next step: {why}" if why else ""), name, dist, s, cur, steps,
+        repostings)
 
 
 # ------------------------------------------------------------------ settling
@@ -347,7 +358,7 @@ def _grid(gait: str, hd, th, thd) -> list[np.ndarray]:
 
 def settle_grid(system: HybridSystem, v: dict, gait: str, solve, returns: int = 40,
                 hd: Sequence[float] = GRID_HD, th: Sequence[float] = GRID_TH,
-                thd: Sequence[float] = GRID_THD) -> GridSearch:
+                thd: Sequence[float] = GRID_THD, deadline: float | None = None) -> GridSearch:
     """Settle from a grid of touchdown states and solve the BVP from the requested kind.
 
     Parameters
@@ -363,6 +374,9 @@ def settle_grid(system: HybridSystem, v: dict, gait: str, solve, returns: int = 
         Mirrored returns per run.
     hd, th, thd
         Grid values (the full product is searched, ``th`` of the gait's sign first).
+    deadline
+        ``time.monotonic()`` value after which no further start state is settled
+        (the search's time limit); the message says how many were.
     """
     from edubot_opt.core.errors import GaitError
 
@@ -372,7 +386,11 @@ def settle_grid(system: HybridSystem, v: dict, gait: str, solve, returns: int = 
     solved: list[np.ndarray] = []
     grid = _grid(gait, hd, th, thd)
     found = None
+    late = False
     for q0 in grid:
+        if deadline is not None and time.monotonic() > deadline:
+            late = True
+            break
         run = settle(P, q0, returns)
         runs.append(run)
         if run.status is not SettleStatus.PERIOD_ONE or run.gait != gait:
@@ -392,12 +410,14 @@ def settle_grid(system: HybridSystem, v: dict, gait: str, solve, returns: int = 
     told = ", ".join(f"{c} {'settled on the ' + k if k.endswith('gait') else k}"
                      for k, c in counts.most_common())
     what = (f"settling from a grid of {len(grid)} touchdown states (hd in {list(hd)} m/s, "
-            f"th in {list(th)} rad, thd in {list(thd)} rad/s; {returns} mirrored returns each)")
+            f"th in {list(th)} rad, thd in {list(thd)} rad/s; {returns} mirrored returns each"
+            + (f"; stopped at the search's time limit after {len(runs)} of them" if late else "")
+            + ")")
     if found is not None:
         msg = (f"{what}: run {len(runs)} settled on the {gait} gait at "
                f"{np.array2string(found.q0, precision=6, separator=', ')} ({told})")
         return GridSearch(True, "found", msg, found, tuple(runs), tuple(failed))
     bvp = (f"; the BVP from {len(solved)} settled {gait} state(s) gave no admissible gait "
            f"({'; '.join(s.message for s in failed[:3])})" if solved else "")
-    msg = f"{what}: {told}{bvp}"
+    msg = f"{what}: {told or 'no run made'}{bvp}"
     return GridSearch(False, "not_found", msg, None, tuple(runs), tuple(failed))

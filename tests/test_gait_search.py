@@ -24,7 +24,7 @@ from edubot_opt_problems.edubot_search import (
     settle,
 )
 
-from edubot_opt.core.errors import GaitNotFoundError
+from edubot_opt.core.errors import GaitNotFoundError, OptionError
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions
 
@@ -115,6 +115,19 @@ def test_missing_gait_names_every_search(damped):
     assert "continuation from preset edubot " in msg  # the nearest preset, and where it stopped
     assert "settling from a grid of 120 touchdown states" in msg
     assert " fell" in msg  # the kinds of orbit the settled runs reached
+
+
+def test_a_search_time_limit_ends_the_search_and_says_so(damped):
+    # limit 0: the seeds still run, then neither the continuation nor the grid takes a step
+    p = EDUBOT.resolve({"k1": 1500.0})
+    with pytest.raises(GaitNotFoundError) as info:
+        edubot_gait(damped, p, "dominant", return_closest=False, time_limit=0.0)
+    msg = str(info.value)
+    assert "attempt 1 (TD1 TD2 MC2 MC1 LO1 LO2 TD2" in msg
+    assert "after 0 BVP solves, 0 word change(s), the search's time limit" in msg
+    assert "stopped at the search's time limit after 0 of them): no run made" in msg
+    with pytest.raises(OptionError, match="time_limit"):
+        edubot_gait(damped, p, "dominant", time_limit=-1.0)
 
 
 def test_seeds_only_search_keeps_the_old_contract(damped, case_params):

@@ -104,9 +104,16 @@ def gait_energy(setup: ModelSetup, gait: str, energy: float | None) -> float | N
     return default if energy is None else energy
 
 
+#: seconds of named-gait search beyond the seeds (``--time-limit``): the full EduBot
+#: search (a preset continuation and 120 settled runs) takes about 30-60 s on one core
+SEARCH_TIME_LIMIT = 300.0
+
+
 def solve_named_gait(setup: ModelSetup, gait: str, energy: float | None = None,
-                     sequence=None):
+                     sequence=None, time_limit: float | None = None):
     """Solve a named gait of the model: the model's own finder, or its registered seed.
+
+    ``time_limit`` (seconds) bounds the finder's search beyond its seeds.
 
     Raises
     ------
@@ -115,8 +122,9 @@ def solve_named_gait(setup: ModelSetup, gait: str, energy: float | None = None,
     """
     entry = setup.entry
     if entry.gait_finder is not None:
+        extra = {} if time_limit is None else {"time_limit": time_limit}
         return entry.gait_finder(setup.system, setup.params, gait, energy=energy,
-                                 sequence=sequence)
+                                 sequence=sequence, **extra)
     from edubot_opt.orbit.gaits import solve_gait
 
     named = entry.gaits[gait]
@@ -145,6 +153,12 @@ def add_parser(sub) -> None:
         "--gait", default=None, metavar="NAME",
         help="EduBot: dominant (default), suppressed, or both (one after the other, one "
         "report); other models: one of their named gaits (default: the first)",
+    )
+    fp.add_argument(
+        "--time-limit", type=positive_float, default=SEARCH_TIME_LIMIT, metavar="SECONDS",
+        help="a named gait not found from its seeds is searched further (continuation from "
+        "the nearest preset, settling from a grid of touchdowns) for at most this long; "
+        f"each solve and simulation has its own work bound (default {SEARCH_TIME_LIMIT:g})",
     )
     fp.add_argument(
         "--energy", type=positive_float, default=None, metavar="E",
@@ -271,7 +285,8 @@ def solve_seeded_gait(setup: ModelSetup, gait: str, seed, energy: float | None =
     return replace(failed[0], success=False, message=msg)
 
 
-def _solve(setup: ModelSetup, gait: str, energy, sequence, tell, seed=None) -> _GaitRun:
+def _solve(setup: ModelSetup, gait: str, energy, sequence, tell, seed=None,
+           time_limit: float | None = None) -> _GaitRun:
     from edubot_opt.io.report import confirm_by_simulation
 
     tell(f"solving the {gait} gait ...")
@@ -279,7 +294,7 @@ def _solve(setup: ModelSetup, gait: str, energy, sequence, tell, seed=None) -> _
         if seed is not None:
             sol = solve_seeded_gait(setup, gait, seed, energy, sequence)
         else:
-            sol = solve_named_gait(setup, gait, energy, sequence)
+            sol = solve_named_gait(setup, gait, energy, sequence, time_limit)
     except GaitNotFoundError as exc:
         return _GaitRun(gait, None, one_line(exc), None)
     except (ModelError, NoReturnError) as exc:
@@ -529,7 +544,8 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
         runs = [solve_period_gait(setup, args, energy, tell)]
         gaits = (runs[0].gait,)
     else:
-        runs = [_solve(setup, g, energy, args.sequence, tell, seed) for g in gaits]
+        runs = [_solve(setup, g, energy, args.sequence, tell, seed, args.time_limit)
+                for g in gaits]
 
     problems: list[str] = []
     if args.report is not None:

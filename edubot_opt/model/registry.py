@@ -160,7 +160,9 @@ class ModelEntry:
     gait_finder
         Optional ``finder(system, params, gait, energy=None, sequence=None)`` that
         solves a named gait itself (several seeds, checks); without it a gait is
-        solved from its :class:`NamedGait` seed.
+        solved from its :class:`NamedGait` seed. A finder that searches beyond
+        its seeds takes ``time_limit=`` (seconds), which ``fixed-point
+        --time-limit`` passes.
     start
         Section chart state a simulation starts from by default (or
         ``start(params)``); ``None``: the default gait's seed.
