@@ -31,9 +31,9 @@ __all__ = [
     "PROG", "EXIT_OK", "EXIT_USAGE", "EXIT_STOPPED", "EXIT_FAILED", "EXIT_INCOMPLETE",
     "EXIT_INTERRUPTED", "EXIT_TERMINATED", "COMMON_EXIT_CODES_TEXT", "Parser", "add_common_options",
     "model_from_args", "ModelSetup", "load_models", "print_json", "units_json", "model_json",
-    "positive_int", "positive_float", "finite_float", "set_item", "check_writable",
-    "check_report_path", "check_output", "check_plot_stem", "check_folder", "file_kind",
-    "add_mkdir_option", "require_edubot",
+    "positive_int", "nonnegative_int", "positive_float", "nonnegative_float", "finite_float",
+    "set_item", "check_writable", "check_report_path", "check_output", "check_plot_stem",
+    "check_folder", "file_kind", "add_mkdir_option", "require_edubot",
 ]
 
 PROG = "edubot-opt"
@@ -86,15 +86,25 @@ def set_item(text: str) -> tuple[str, str]:
     return name.strip(), value.strip()
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1."""
+def _int_at_least(text: str, lowest: int) -> int:
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {n}")
+        raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, got {text!r}"
+                                         ) from None
+    if n < lowest:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, got {n}")
     return n
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0."""
+    return _int_at_least(text, 0)
 
 
 def positive_float(text: str) -> float:
@@ -105,6 +115,17 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (v >= 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
     return v
 
 

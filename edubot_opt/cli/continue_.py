@@ -25,6 +25,7 @@ from edubot_opt.cli.common import (
     finite_float,
     model_from_args,
     model_json,
+    nonnegative_int,
     one_line,
     params_lines,
     positive_float,
@@ -136,7 +137,7 @@ def add_parser(sub) -> None:
         "existing FILE must be a branch file (any other kind is refused, not overwritten)",
     )
     cp.add_argument(
-        "--checkpoint-every", type=_nonnegative_int, default=CHECKPOINT_EVERY, metavar="N",
+        "--checkpoint-every", type=nonnegative_int, default=CHECKPOINT_EVERY, metavar="N",
         help=f"rewrite --out every N new points while running (default {CHECKPOINT_EVERY}; "
         "0: only at the end and on a signal)",
     )
@@ -154,17 +155,6 @@ def add_parser(sub) -> None:
     add_mkdir_option(cp)
     add_common_options(cp)
     cp.set_defaults(handler=cmd_continue)
-
-
-def _nonnegative_int(text: str) -> int:
-    """An integer >= 0."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {n}")
-    return n
 
 
 def _continue_param(setup: ModelSetup, name: str | None, energy: float | None) -> str:

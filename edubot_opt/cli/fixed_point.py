@@ -104,6 +104,22 @@ def gait_energy(setup: ModelSetup, gait: str, energy: float | None) -> float | N
     return default if energy is None else energy
 
 
+def check_period_word(setup: ModelSetup, sequence: str, period: int, error=GaitError) -> None:
+    """Raise ``error`` unless ``--sequence`` has ``--period`` half-strides and closes.
+
+    A ``ModelError`` names an event the model does not have.
+    """
+    from edubot_opt.orbit.periodic import period_closing, word_half_strides
+    from edubot_opt.orbit.transcription import Schedule
+
+    n = word_half_strides(setup.system, sequence)
+    if n != period:
+        raise error(f"--sequence {sequence!r} has {n} half-stride{'s' if n != 1 else ''} "
+                    f"(section events after its first), --period says {period}")
+    Schedule.from_sequence(setup.system, sequence, period_closing(setup.system, period))
+
+
+
 #: seconds of named-gait search beyond the seeds (``--time-limit``): the full EduBot
 #: search (a preset continuation and 120 settled runs) takes about 30-60 s on one core
 SEARCH_TIME_LIMIT = 300.0
@@ -313,8 +329,6 @@ def _solve(setup: ModelSetup, gait: str, energy, sequence, tell, seed=None,
 
 def _check_period_options(setup: ModelSetup, args: argparse.Namespace) -> None:
     """Usage errors of --settle / --period (one line, exit 2) before anything is solved."""
-    from edubot_opt.orbit.periodic import period_closing, word_half_strides
-    from edubot_opt.orbit.transcription import Schedule
 
     if args.settle and args.period is not None:
         raise OptionError("--settle detects the period and --period N imposes it: give one of "
@@ -331,13 +345,7 @@ def _check_period_options(setup: ModelSetup, args: argparse.Namespace) -> None:
         raise OptionError("--settle reads the word off the simulation; to impose --sequence, "
                           "give its period with --period N")
     if args.sequence is not None:
-        n = word_half_strides(setup.system, args.sequence)  # ModelError: impossible event
-        if n != args.period:
-            raise GaitError(f"--sequence {args.sequence!r} has {n} half-stride"
-                            f"{'s' if n != 1 else ''} (section events after its first), "
-                            f"--period says {args.period}")
-        Schedule.from_sequence(setup.system, args.sequence,
-                               period_closing(setup.system, args.period))  # does it close?
+        check_period_word(setup, args.sequence, args.period, GaitError)
 
 
 def solve_period_gait(setup: ModelSetup, args: argparse.Namespace, energy, tell) -> _GaitRun:

@@ -20,6 +20,7 @@ from edubot_opt.cli.common import (
     error_line,
     model_from_args,
     model_json,
+    nonnegative_float,
     one_line,
     params_lines,
     positive_float,
@@ -28,7 +29,7 @@ from edubot_opt.cli.common import (
     require_edubot,
     units_json,
 )
-from edubot_opt.cli.fixed_point import UNITS
+from edubot_opt.cli.fixed_point import UNITS, check_period_word
 from edubot_opt.cli.simulate import _init_state, _start
 from edubot_opt.core.errors import EdubotOptError, OptionError, ParameterError
 from edubot_opt.core.jsonio import multipliers_json
@@ -54,17 +55,6 @@ LARGE_GRID = 10_000
 
 #: first event of each named gait's half-stride (from problems/edubot.GAIT_ENDS)
 SWEEP_GAITS = ("dominant", "suppressed")
-
-
-def nonnegative_float(text: str) -> float:
-    """A finite number >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not (v >= 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
 
 
 def _grid_arg(text: str):
@@ -215,9 +205,6 @@ def _sweep_problem(setup: ModelSetup, args: argparse.Namespace):
 
 def _period_start(setup: ModelSetup, args) -> tuple[float, ...]:
     """Chart coordinates of ``--init`` for ``--period`` (usage errors before any work)."""
-    from edubot_opt.orbit.periodic import period_closing, word_half_strides
-    from edubot_opt.orbit.transcription import Schedule
-
     if args.gait is not None:
         raise OptionError("--gait names a period-one gait; --period N sweeps the orbit through "
                           "--init instead: give one or the other")
@@ -225,13 +212,7 @@ def _period_start(setup: ModelSetup, args) -> tuple[float, ...]:
         raise OptionError("--period N needs --init TH,HD,THD: a touchdown on the orbit at the "
                           "start point")
     if args.sequence is not None:
-        n = word_half_strides(setup.system, args.sequence)  # ModelError: impossible event
-        if n != args.period:
-            raise OptionError(f"--sequence {args.sequence!r} has {n} half-stride"
-                              f"{'s' if n != 1 else ''} (section events after its first), "
-                              f"--period says {args.period}")
-        Schedule.from_sequence(setup.system, args.sequence,
-                               period_closing(setup.system, args.period))  # does it close?
+        check_period_word(setup, args.sequence, args.period, OptionError)
     _, x0 = _start(setup, args.init)
     q = np.asarray(setup.system.function("chart")(x0, setup.p)).ravel()
     return tuple(float(v) for v in q)
