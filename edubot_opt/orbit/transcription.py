@@ -36,10 +36,12 @@ from types import MappingProxyType
 import casadi as ca
 import numpy as np
 
+from edubot_opt.core import diskcache
 from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem, Transition
+from edubot_opt.sim import tableau as _tableau
 from edubot_opt.sim.tableau import rk_step
 
 __all__ = [
@@ -101,12 +103,20 @@ def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False
     return ca.Function("rk_flow", [x0, T, p], [out], ["x0", "T", "p"], ["xf"])
 
 
+def _code_digest() -> str:
+    """Digest of the code that builds the cached graphs (this module and the tableaux)."""
+    return diskcache.source_digest(__file__, _tableau.__file__)
+
+
 def flow_function(
     system: HybridSystem, mode: str, steps: int, energy: str | None = None, keep: bool = False
 ):
     """``F(x0, T, [p; lam]) -> x(T)`` of ``mode`` (``lam`` unfolds ``energy``).
 
-    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``.
+    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``, and
+    across processes in the disk cache (:mod:`edubot_opt.core.diskcache`) keyed by
+    the mode's vector field itself (not its name), ``steps``, ``keep``, the tableau
+    and the code that builds the graph.
     """
 
     def build() -> ca.Function:
@@ -116,7 +126,12 @@ def flow_function(
         if energy is not None:
             f = f + lam * ca.gradient(system.modes[mode].outputs[energy], x)
         rhs = ca.Function("rhs", [x, ca.vertcat(p, lam)], [f])
-        return rk_flow(rhs, system.nx, system.np + 1, steps, keep)
+        nx, npar = system.nx, system.np + 1
+        shape = [["rk_flow", [["x0", nx, 1], ["T", 1, 1], ["p", npar, 1]],
+                  [["xf", nx, steps + 1 if keep else 1]]]]
+        return diskcache.cached_function(
+            "rk_flow", (rhs, steps, keep, "dop853", *_tableau.tableau("dop853"), _code_digest()),
+            lambda: rk_flow(rhs, nx, npar, steps, keep), expect=lambda sig: [sig] == shape)
 
     return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
 
