@@ -18,21 +18,12 @@ computed where it saves, and exits 130 or 143.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 import textwrap
 from collections.abc import Sequence
 
-from edubot_opt.cli import (
-    continue_,
-    control,
-    design,
-    diagram,
-    figures,
-    fixed_point,
-    simulate,
-    sweep,
-)
 from edubot_opt.cli.common import (
     COMMON_EXIT_CODES_TEXT,
     EXIT_FAILED,
@@ -59,8 +50,18 @@ EXIT_BROKEN_PIPE = 141
 __all__ = ["main", "build_parser", "add_common_options", "model_from_args", "ModelSetup",
            "version", "EXIT_OK", "EXIT_USAGE", "EXIT_STOPPED", "EXIT_FAILED"]
 
-#: the command modules, in the order of the help
-COMMANDS = (simulate, fixed_point, continue_, diagram, figures, sweep, control, design)
+#: command name -> its module (in the order of the help); a command imports only its
+#: own module, so ``fixed-point`` does not pay for the optimiser or the sweep stack
+COMMAND_MODULES = {
+    "simulate": "edubot_opt.cli.simulate",
+    "fixed-point": "edubot_opt.cli.fixed_point",
+    "continue": "edubot_opt.cli.continue_",
+    "diagram": "edubot_opt.cli.diagram",
+    "figures": "edubot_opt.cli.figures",
+    "sweep": "edubot_opt.cli.sweep",
+    "control": "edubot_opt.cli.control",
+    "optimize": "edubot_opt.cli.design",
+}
 
 
 def version() -> str:
@@ -76,8 +77,13 @@ def version() -> str:
         return __version__
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``edubot-opt`` argument parser (one subparser per command)."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``edubot-opt`` argument parser (one subparser per command).
+
+    With ``command`` (a name of :data:`COMMAND_MODULES`) only that command's
+    subparser is built and only its module imported (what :func:`main` does when
+    the first argument names a command; the top-level help needs them all).
+    """
     models = load_models()
     parser = Parser(
         prog=PROG,
@@ -92,8 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in COMMANDS:
-        module.add_parser(sub)
+    names = [command] if command in COMMAND_MODULES else list(COMMAND_MODULES)
+    for name in names:
+        importlib.import_module(COMMAND_MODULES[name]).add_parser(sub)
     return parser
 
 
@@ -120,7 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(argv: list[str]) -> int:
     try:
-        parser = build_parser()
+        parser = build_parser(argv[0] if argv else None)
         args = parser.parse_args(glue_negative_values(argv))
         with signals.quiet_casadi(), signals.converting():
             return int(args.handler(args))

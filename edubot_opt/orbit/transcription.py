@@ -36,17 +36,15 @@ from types import MappingProxyType
 import casadi as ca
 import numpy as np
 
-from edubot_opt.core import diskcache
 from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError
 from edubot_opt.core.options import check_choice, check_range
 from edubot_opt.model.hybrid import HybridSystem, Transition
-from edubot_opt.sim import tableau as _tableau
 from edubot_opt.sim.tableau import rk_step
 
 __all__ = [
     "TranscriptionOptions", "Schedule", "ShootingBVP", "GuessTrajectory", "SegmentSamples",
-    "rk_flow", "flow_function", "choose_nodes",
+    "rk_step_function", "rk_flow", "flow_function", "choose_nodes",
 ]
 
 
@@ -85,11 +83,26 @@ class TranscriptionOptions:
         check_range(o, "max_nodes", self.max_nodes, self.nodes_per_segment, 10_000, integer=True)
 
 
-def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False) -> ca.Function:
+def rk_step_function(rhs: ca.Function, nx: int, npar: int) -> ca.Function:
+    """``step(x, p, h)``: one DOP853 (order 8) step of length ``h`` of ``rhs(x, p)``."""
+    x, p, h = ca.SX.sym("x", nx), ca.SX.sym("p", npar), ca.SX.sym("h")
+    return ca.Function("rk_step", [x, p, h], [rk_step(rhs, x, p, h, "dop853")],
+                       ["x", "p", "h"], ["xf"])
+
+
+def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False,
+            step: ca.Function | None = None) -> ca.Function:
     """``F(x0, T, p) -> x(T)`` by ``steps`` fixed DOP853 (order 8) steps of ``rhs(x, p)``.
 
     With ``keep=True`` the output is the ``nx x (steps + 1)`` matrix of all step states.
+    ``step``: :func:`rk_step_function` of ``rhs`` if already built.
+
+    The step is written out once in Python (its SX operations, called one by one from
+    Python, are the slow part) and CasADi replays it symbolically ``steps`` times: the
+    same graph as writing out every step (a test compares the serialisations), built
+    10-20 times faster.
     """
+    step = step if step is not None else rk_step_function(rhs, nx, npar)
     x0 = ca.SX.sym("x0", nx)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", npar)
@@ -97,15 +110,10 @@ def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False
     x = x0
     kept = [x0]
     for _ in range(steps):
-        x = rk_step(rhs, x, p, h, "dop853")
+        x = step(x, p, h)
         kept.append(x)
     out = ca.horzcat(*kept) if keep else x
     return ca.Function("rk_flow", [x0, T, p], [out], ["x0", "T", "p"], ["xf"])
-
-
-def _code_digest() -> str:
-    """Digest of the code that builds the cached graphs (this module and the tableaux)."""
-    return diskcache.source_digest(__file__, _tableau.__file__)
 
 
 def flow_function(
@@ -113,25 +121,24 @@ def flow_function(
 ):
     """``F(x0, T, [p; lam]) -> x(T)`` of ``mode`` (``lam`` unfolds ``energy``).
 
-    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``, and
-    across processes in the disk cache (:mod:`edubot_opt.core.diskcache`) keyed by
-    the mode's vector field itself (not its name), ``steps``, ``keep``, the tableau
-    and the code that builds the graph.
+    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``; the
+    mode's vector field and its one-step function, shared by the flows of every
+    ``steps`` and ``keep``, under ``('rk_step', mode, energy)``.
     """
+    nx, npar = system.nx, system.np + 1
 
-    def build() -> ca.Function:
+    def rhs_and_step() -> tuple[ca.Function, ca.Function]:
         x, p = system.x, system.p
         lam = ca.SX.sym("lam")
         f = system.modes[mode].rhs
         if energy is not None:
             f = f + lam * ca.gradient(system.modes[mode].outputs[energy], x)
         rhs = ca.Function("rhs", [x, ca.vertcat(p, lam)], [f])
-        nx, npar = system.nx, system.np + 1
-        shape = [["rk_flow", [["x0", nx, 1], ["T", 1, 1], ["p", npar, 1]],
-                  [["xf", nx, steps + 1 if keep else 1]]]]
-        return diskcache.cached_function(
-            "rk_flow", (rhs, steps, keep, "dop853", *_tableau.tableau("dop853"), _code_digest()),
-            lambda: rk_flow(rhs, nx, npar, steps, keep), expect=lambda sig: [sig] == shape)
+        return rhs, rk_step_function(rhs, nx, npar)
+
+    def build() -> ca.Function:
+        rhs, step = system.cache.get(("rk_step", mode, energy), rhs_and_step)
+        return rk_flow(rhs, nx, npar, steps, keep, step)
 
     return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
 
