@@ -44,7 +44,7 @@ from edubot_opt.sim.tableau import rk_step
 
 __all__ = [
     "TranscriptionOptions", "Schedule", "ShootingBVP", "GuessTrajectory", "SegmentSamples",
-    "rk_step_function", "rk_flow", "flow_function", "choose_nodes",
+    "rk_step_function", "rk_flow", "flow_function", "accumulated_flow", "choose_nodes",
 ]
 
 
@@ -127,20 +127,49 @@ def flow_function(
     """
     nx, npar = system.nx, system.np + 1
 
-    def rhs_and_step() -> tuple[ca.Function, ca.Function]:
+    def build() -> ca.Function:
+        rhs, step = _rhs_and_step(system, mode, energy)
+        return rk_flow(rhs, nx, npar, steps, keep, step)
+
+    return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
+
+
+def _rhs_and_step(system: HybridSystem, mode: str, energy: str | None):
+    """``(rhs, step)`` of ``mode``: vector field (unfolded by ``energy``) and its RK step."""
+
+    def build() -> tuple[ca.Function, ca.Function]:
         x, p = system.x, system.p
         lam = ca.SX.sym("lam")
         f = system.modes[mode].rhs
         if energy is not None:
             f = f + lam * ca.gradient(system.modes[mode].outputs[energy], x)
         rhs = ca.Function("rhs", [x, ca.vertcat(p, lam)], [f])
-        return rhs, rk_step_function(rhs, nx, npar)
+        return rhs, rk_step_function(rhs, system.nx, system.np + 1)
+
+    return system.cache.get(("rk_step", mode, energy), build)
+
+
+def accumulated_flow(system: HybridSystem, mode: str, steps: int,
+                     energy: str | None = None) -> ca.Function:
+    """``F(x0, T, [p; lam])``: the ``nx x (steps + 1)`` states of ``steps`` RK steps of ``mode``.
+
+    The values of ``flow_function(..., keep=True)``, bit for bit (the same step
+    function evaluated step after step, by ``mapaccum``), without its unrolled graph:
+    built in about a millisecond instead of ~15 ms per mode. For evaluation (the
+    orbit samples); an NLP that is differentiated and expanded uses
+    :func:`flow_function`. Kept in ``system.cache`` under
+    ``('rk_accumulated', mode, steps, energy)``.
+    """
 
     def build() -> ca.Function:
-        rhs, step = system.cache.get(("rk_step", mode, energy), rhs_and_step)
-        return rk_flow(rhs, nx, npar, steps, keep, step)
+        _, step = _rhs_and_step(system, mode, energy)
+        x0, T = ca.MX.sym("x0", system.nx), ca.MX.sym("T")
+        p = ca.MX.sym("p", system.np + 1)
+        X = step.mapaccum("rk_steps", steps)(x0, p, T / steps)
+        return ca.Function("rk_flow", [x0, T, p], [ca.horzcat(x0, X)], ["x0", "T", "p"],
+                           ["xf"])
 
-    return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
+    return system.cache.get(("rk_accumulated", mode, steps, energy), build)
 
 
 @dataclass(frozen=True)
@@ -609,8 +638,8 @@ class ShootingBVP:
         pl = ca.vertcat(pm, L.lam(w))
         outs, names = [], []
         for j, m in enumerate(sch.modes):
-            F = flow_function(system, m, self.options.steps_per_node * oversample, self.energy,
-                              keep=True)
+            F = accumulated_flow(system, m, self.options.steps_per_node * oversample,
+                                 self.energy)
             K = L.nodes[j]
             cols = [F(L.X(w, j, k), L.T(w)[j] / K, pl)[:, (0 if k == 0 else 1):]
                     for k in range(K)]
