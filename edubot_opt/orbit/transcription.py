@@ -44,7 +44,7 @@ from edubot_opt.sim.tableau import rk_step
 
 __all__ = [
     "TranscriptionOptions", "Schedule", "ShootingBVP", "GuessTrajectory", "SegmentSamples",
-    "rk_flow", "flow_function", "choose_nodes",
+    "rk_step_function", "rk_flow", "flow_function", "accumulated_flow", "choose_nodes",
 ]
 
 
@@ -83,11 +83,26 @@ class TranscriptionOptions:
         check_range(o, "max_nodes", self.max_nodes, self.nodes_per_segment, 10_000, integer=True)
 
 
-def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False) -> ca.Function:
+def rk_step_function(rhs: ca.Function, nx: int, npar: int) -> ca.Function:
+    """``step(x, p, h)``: one DOP853 (order 8) step of length ``h`` of ``rhs(x, p)``."""
+    x, p, h = ca.SX.sym("x", nx), ca.SX.sym("p", npar), ca.SX.sym("h")
+    return ca.Function("rk_step", [x, p, h], [rk_step(rhs, x, p, h, "dop853")],
+                       ["x", "p", "h"], ["xf"])
+
+
+def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False,
+            step: ca.Function | None = None) -> ca.Function:
     """``F(x0, T, p) -> x(T)`` by ``steps`` fixed DOP853 (order 8) steps of ``rhs(x, p)``.
 
     With ``keep=True`` the output is the ``nx x (steps + 1)`` matrix of all step states.
+    ``step``: :func:`rk_step_function` of ``rhs`` if already built.
+
+    The step is written out once in Python (its SX operations, called one by one from
+    Python, are the slow part) and CasADi replays it symbolically ``steps`` times: the
+    same graph as writing out every step (a test compares the serialisations), built
+    10-20 times faster.
     """
+    step = step if step is not None else rk_step_function(rhs, nx, npar)
     x0 = ca.SX.sym("x0", nx)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", npar)
@@ -95,7 +110,7 @@ def rk_flow(rhs: ca.Function, nx: int, npar: int, steps: int, keep: bool = False
     x = x0
     kept = [x0]
     for _ in range(steps):
-        x = rk_step(rhs, x, p, h, "dop853")
+        x = step(x, p, h)
         kept.append(x)
     out = ca.horzcat(*kept) if keep else x
     return ca.Function("rk_flow", [x0, T, p], [out], ["x0", "T", "p"], ["xf"])
@@ -106,19 +121,55 @@ def flow_function(
 ):
     """``F(x0, T, [p; lam]) -> x(T)`` of ``mode`` (``lam`` unfolds ``energy``).
 
-    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``.
+    Kept in ``system.cache`` under ``('rk_flow', mode, steps, energy, keep)``; the
+    mode's vector field and its one-step function, shared by the flows of every
+    ``steps`` and ``keep``, under ``('rk_step', mode, energy)``.
     """
+    nx, npar = system.nx, system.np + 1
 
     def build() -> ca.Function:
+        rhs, step = _rhs_and_step(system, mode, energy)
+        return rk_flow(rhs, nx, npar, steps, keep, step)
+
+    return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
+
+
+def _rhs_and_step(system: HybridSystem, mode: str, energy: str | None):
+    """``(rhs, step)`` of ``mode``: vector field (unfolded by ``energy``) and its RK step."""
+
+    def build() -> tuple[ca.Function, ca.Function]:
         x, p = system.x, system.p
         lam = ca.SX.sym("lam")
         f = system.modes[mode].rhs
         if energy is not None:
             f = f + lam * ca.gradient(system.modes[mode].outputs[energy], x)
         rhs = ca.Function("rhs", [x, ca.vertcat(p, lam)], [f])
-        return rk_flow(rhs, system.nx, system.np + 1, steps, keep)
+        return rhs, rk_step_function(rhs, system.nx, system.np + 1)
 
-    return system.cache.get(("rk_flow", mode, steps, energy, keep), build)
+    return system.cache.get(("rk_step", mode, energy), build)
+
+
+def accumulated_flow(system: HybridSystem, mode: str, steps: int,
+                     energy: str | None = None) -> ca.Function:
+    """``F(x0, T, [p; lam])``: the ``nx x (steps + 1)`` states of ``steps`` RK steps of ``mode``.
+
+    The values of ``flow_function(..., keep=True)``, bit for bit (the same step
+    function evaluated step after step, by ``mapaccum``), without its unrolled graph:
+    built in about a millisecond instead of ~15 ms per mode. For evaluation (the
+    orbit samples); an NLP that is differentiated and expanded uses
+    :func:`flow_function`. Kept in ``system.cache`` under
+    ``('rk_accumulated', mode, steps, energy)``.
+    """
+
+    def build() -> ca.Function:
+        _, step = _rhs_and_step(system, mode, energy)
+        x0, T = ca.MX.sym("x0", system.nx), ca.MX.sym("T")
+        p = ca.MX.sym("p", system.np + 1)
+        X = step.mapaccum("rk_steps", steps)(x0, p, T / steps)
+        return ca.Function("rk_flow", [x0, T, p], [ca.horzcat(x0, X)], ["x0", "T", "p"],
+                           ["xf"])
+
+    return system.cache.get(("rk_accumulated", mode, steps, energy), build)
 
 
 @dataclass(frozen=True)
@@ -587,8 +638,8 @@ class ShootingBVP:
         pl = ca.vertcat(pm, L.lam(w))
         outs, names = [], []
         for j, m in enumerate(sch.modes):
-            F = flow_function(system, m, self.options.steps_per_node * oversample, self.energy,
-                              keep=True)
+            F = accumulated_flow(system, m, self.options.steps_per_node * oversample,
+                                 self.energy)
             K = L.nodes[j]
             cols = [F(L.X(w, j, k), L.T(w)[j] / K, pl)[:, (0 if k == 0 else 1):]
                     for k in range(K)]
