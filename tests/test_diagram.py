@@ -243,7 +243,7 @@ def test_cli_second_run_recomputes_nothing(edubot_run, capsys, monkeypatch):
     monkeypatch.setattr(study_diagram, "continue_gait", fail)
     monkeypatch.setattr(cli_diagram, "solve_named_gait", fail)
     monkeypatch.setattr(cli_diagram, "settle_provider",
-                        lambda *a: SeedProvider("settle2", fail))
+                        lambda *a: SeedProvider("settle2p8", fail))
     code, out, err = run(capsys, *EDU, "--out", str(path))
     assert code == 0, err
     after = load_diagram(path)

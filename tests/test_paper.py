@@ -248,18 +248,40 @@ def _kinded(labels, lands):
     return run
 
 
-def test_claim_v_tells_gaits_apart_by_the_leg_landing_first():
+def test_claim_v_names_the_orbit_a_kick_settles_onto():
+    """A stretch is the dominant or suppressed gait only on its period-one fixed point.
+
+    Until wave 4 a stretch on another orbit landing on the same spring (a period-two
+    one, say) counted as that gait: issue 15 asks to name what the system switches to
+    instead and never to call a period-two orbit the dominant gait, so the two cases
+    below that used to hold now fail, with the orbit named in the evidence.
+    """
     res = _results()
-    # after the second kick an orbit that is no stored fixed point but lands soft leg
-    # first is the dominant kind: still rejected
-    other_soft = {**res.perturbations,
-                  1000.0: _kinded(["dominant", "dominant", "other"], ["soft"] * 3)}
-    assert _verdicts(dataclasses.replace(res, perturbations=other_soft))["v"] == "holds"
-    # a period-two orbit landing stiff first at 1500 is the suppressed kind: a switch
+    # after the second kick an orbit that is no stored fixed point, landing soft leg first:
+    # not the dominant gait again, so no rejection; the evidence names it
+    other_soft = _kinded(["dominant", "dominant", "other"], ["soft"] * 3)
+    other_soft.segments[2] = dataclasses.replace(other_soft.segments[2], period=2)
+    claim = _claim_v(dataclasses.replace(res, perturbations={**res.perturbations,
+                                                             1000.0: other_soft}))
+    assert claim.verdict == "fails"
+    assert "kick 2: the dominant gait (period one, soft leg first) -> a period-2 orbit, soft " \
+        "leg first" in claim.evidence
+    # a period-two orbit landing stiff first at 1500 is not the suppressed gait: no switch
+    # between the paper's gaits, and the verdict says what the system switched to
     stiff = _kinded(["dominant", "other", "dominant"], ["soft", "stiff", "soft"])
+    stiff.segments[1] = dataclasses.replace(stiff.segments[1], period=2)
     stiff.params["k1"] = 1500.0
-    sw = {**res.perturbations, 1500.0: stiff}
-    assert _verdicts(dataclasses.replace(res, perturbations=sw))["v"] == "holds"
+    claim = _claim_v(dataclasses.replace(res, perturbations={**res.perturbations,
+                                                             1500.0: stiff}))
+    assert claim.verdict == "fails"
+    head = claim.evidence.split("\n")[0]
+    assert "switching at 1500: fails (kick 1: the dominant gait (period one, soft leg first) " \
+        "-> a period-2 orbit, stiff leg first" in head
+    # a switch between the two fixed points themselves holds
+    both = _kinded(["dominant", "suppressed", "dominant"], ["soft", "stiff", "soft"])
+    both.params["k1"] = 1500.0
+    assert _verdicts(dataclasses.replace(res, perturbations={**res.perturbations,
+                                                             1500.0: both}))["v"] == "holds"
     # an orbit alternating the landing spring is neither gait: no switch
     alt = _kinded(["dominant", "other", "other"], ["soft", "alternating", "alternating"])
     no_sw = {**res.perturbations, 1500.0: alt}
@@ -268,6 +290,16 @@ def test_claim_v_tells_gaits_apart_by_the_leg_landing_first():
     to_stiff = {**res.perturbations,
                 1000.0: _kinded(["dominant", "other", "dominant"], ["soft", "stiff", "soft"])}
     assert _verdicts(dataclasses.replace(res, perturbations=to_stiff))["v"] == "fails"
+    # with only one named gait at 1500 the head says which one is missing
+    one = _run(["suppressed", "suppressed", "other"], fixed_points={"suppressed": A},
+               k1=1500.0)
+    claim = _claim_v(dataclasses.replace(res, perturbations={**res.perturbations, 1500.0: one}))
+    assert claim.verdict == "fails" and "no dominant period-one gait found at k1 = 1500" in \
+        claim.evidence.split("\n")[0]
+
+
+def _claim_v(results):
+    return next(c for c in evaluate_claims(results) if c.key == "v")
 
 
 def test_perturbation_experiment_rejects_bad_schedules(damped, params):
@@ -392,7 +424,9 @@ def test_summary_tables_have_units_and_readable_evidence(tmp_path):
     items = [line for line in sec.splitlines() if line.lstrip().startswith("- ")]
     assert items[0].startswith("- kicks at touchdowns 20, 40: rejection holds")
     assert any(line.startswith("  - k1 = 1000") for line in items)
-    assert any(line.startswith("    - before the kicks: dominant") for line in items)
+    # the stretch names its orbit (issue 15: "the dominant gait" only on its fixed point)
+    assert any(line.startswith("    - before the kicks: the dominant gait (period one")
+               for line in items)
     # claim (iii) in rad, with the paper's wording quoted
     assert "0.262 rad (the paper: \"15 degrees\"" in claims[2].statement
     assert "deg" not in claims[2].evidence and "deg" not in claims[3].evidence
@@ -643,3 +677,24 @@ def test_a_family_ended_by_a_typed_sequence_change_is_finished(short_diagram):
         assert not fam.finished
     finally:
         up.status = old
+
+
+def test_a_kicked_stretch_is_named_by_the_diagram_family_it_settles_onto(short_diagram):
+    """Claim (v)'s evidence names the family (word, period) of an orbit that is no named gait."""
+    from edubot_opt.paper.analysis import orbit_name, stretch_family
+
+    d, _ = short_diagram
+    fam = d.branches[0]
+    a, b = fam.points[1], fam.points[2]
+    k1 = 0.5 * (a.param + b.param)
+    run = _run(["dominant", "other", "other"], fixed_points={}, k1=k1)
+    run.touchdown_chart = np.tile(0.5 * (a.q0 + b.q0), (len(run.touchdown_chart), 1))
+    run.segments[1] = dataclasses.replace(run.segments[1], period=1)
+    found = stretch_family(run, 1, d)
+    assert found is not None and found[0].id == fam.id and found[1] < 1e-12
+    name = orbit_name(run, 1, d)
+    assert name.startswith(f"a period-1 orbit on diagram family {fam.id} (1 half-stride(s), "
+                           f"word {' '.join(fam.words[0])}")
+    # far from every family: named by its period alone
+    run.touchdown_chart = run.touchdown_chart + 0.5
+    assert stretch_family(run, 1, d) is None and orbit_name(run, 1, d) == "a period-1 orbit"

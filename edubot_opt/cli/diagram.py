@@ -4,11 +4,17 @@ The generic collection is :func:`edubot_opt.study.diagram.collect_diagram`;
 this module wires the seed providers of a registered model:
 
 * ``named``: the model's named gaits (its gait finder) at the start of the range;
-* ``settle``: a grid of section states at ``--samples`` values along the range,
-  each simulated for ``--settle`` returns; states that settle onto a period-one
-  (or period-two) orbit are solved as gaits;
+* ``settle``: a grid of section states at ``--samples`` values along the range
+  (``--to`` always among them), each simulated for ``--settle`` returns; states
+  that settle onto an orbit of period one to eight half-strides are solved as
+  gaits (period ``n >= 3`` by :func:`edubot_opt.orbit.periodic.solve_period_n`);
 * the providers registered with :func:`register_seed_provider` (the hook for
-  searches living elsewhere, e.g. the symmetric hop at ``k1 = k2``).
+  searches living elsewhere).
+
+EduBot models are also searched for the symmetric vertical hop at ``k1 = k2``
+(:func:`edubot_opt.paper.analysis.symmetric_hop_search`): it exists at that
+value only, so it is recorded in the file's ``searches`` (found, with the
+families it meets, or the evidence why none exists), not as a family.
 """
 
 from __future__ import annotations
@@ -109,8 +115,18 @@ def _grid(setup: ModelSetup, params) -> list[np.ndarray]:
     return [np.array(q) for q in itertools.product(*axes)]
 
 
+def point_searches(setup: ModelSetup, param: str) -> list:
+    """Searches at one value: EduBot's symmetric hop at ``k1 = k2`` (none for other models)."""
+    if not setup.is_edubot:
+        return []
+    from edubot_opt.paper.analysis import symmetric_hop_search
+
+    hop = symmetric_hop_search(setup.system, setup.params, param)
+    return [hop] if hop is not None else []
+
+
 def settle_provider(setup: ModelSetup, settle: int):
-    """Gaits the grid of start states settles onto (period one or two) at given parameters."""
+    """Gaits the grid of start states settles onto (period one to eight) at given parameters."""
     from edubot_opt.study.diagram import settling_provider
 
     energy_of = next(iter(setup.entry.gaits.values()), None)
@@ -129,13 +145,16 @@ def add_parser(sub) -> None:
         help="every gait family over a parameter range (one file with every branch)",
         description="Collect every gait family over --param in [--from, --to]: the named\n"
         "gaits at --from, the gaits a grid of start states settles onto at --samples\n"
-        "values along the range, and the period-two branches born at every period\n"
+        "values along the range (--to among them; periods of one to eight\n"
+        "half-strides), and the period-two branches born at every period\n"
         "doubling. Each family is continued both ways from its seed through every\n"
         "sequence change until it leaves the range, ends, or runs onto a family already\n"
         "found; seeds of an orbit already found (touchdowns z or S z equal at the same\n"
         "parameter value) are merged into it. Prints each family (word, period in\n"
         "half-strides, stability segments, special points, ends); --out writes all of\n"
         "it, and re-running with the same --out resumes (finished families are kept).\n"
+        "EduBot: the symmetric vertical hop is searched at k1 = k2 and recorded, found\n"
+        "or with why none exists.\n"
         "Angles (th) are in rad.",
         epilog=EXIT_CODES_TEXT,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -147,8 +166,8 @@ def add_parser(sub) -> None:
     dp.add_argument("--to", dest="hi", type=finite_float, required=True, metavar="VALUE",
                     help="end of the range (above --from)")
     dp.add_argument("--samples", type=positive_int, default=3, metavar="N",
-                    help="parameter values (ends included) at which the start grid is "
-                    "settled (default 3)")
+                    help="parameter values (ends included; --to for 1) at which the start "
+                    "grid is settled (default 3)")
     dp.add_argument("--settle", type=positive_int, default=40, metavar="N",
                     help="returns simulated from each start state before testing whether it "
                     "settled (default 40)")
@@ -229,6 +248,12 @@ def _print(setup: ModelSetup, d, saved: str | None, figures: list[str]) -> None:
         if fam.merged:
             print(f"  merged    {len(fam.merged)} seeds (largest distance "
                   f"{max(m['distance'] for m in fam.merged):.2g})")
+    for rec in d.searches:
+        print(f"search  {rec['name']} at {d.param} = {rec['param']:.10g}: {rec['status']}: "
+              f"{rec['message']}")
+        for m in rec.get("families", []):
+            how = "meets" if m["meets"] else "nearest point of"
+            print(f"  {how} branch {m['branch']} (touchdowns {m['distance']:.3g} apart)")
     print(f"status  {d.status}: {d.message} ({d.elapsed:.1f} s)")
     if saved:
         print(f"saved   {saved}")
@@ -288,8 +313,8 @@ def cmd_diagram(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         d = collect_diagram(setup.system, base, param, lo, hi, providers, options,
-                            previous=previous, resume=resume, progress=progress,
-                            on_change=save)
+                            searches=point_searches(setup, param), previous=previous,
+                            resume=resume, progress=progress, on_change=save)
     finally:
         if bar is not None:
             bar.close()

@@ -34,6 +34,7 @@ from edubot_opt.continuation.locate import secant_locate
 from edubot_opt.continuation.step import State, eval_at, make_point, solution_at
 from edubot_opt.core.errors import ModelError, NoReturnError
 from edubot_opt.orbit.gaits import GaitGuess, discover, forced_guess
+from edubot_opt.orbit.periodic import word_half_strides
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver, segment_margins
 from edubot_opt.orbit.transcription import (
     GuessTrajectory,
@@ -267,17 +268,45 @@ def split_guess(system, schedule: Schedule, near: GaitSolution):
     return GuessTrajectory(near.z0.copy(), T, state)
 
 
+def _half_strides(system, old: tuple[str, ...]) -> int:
+    """Section crossings of the word ``old`` after its first event (1 if it has none)."""
+    try:
+        return max(1, word_half_strides(system, old))
+    except ModelError:
+        return 1
+
+
+def _discover(system, p: np.ndarray, q: np.ndarray, closing: str, n: int) -> GaitGuess:
+    """The simulated word of ``n`` half-strides from ``q`` (the orbit's whole period).
+
+    A period-``n`` orbit (``n`` section crossings, closing with ``S`` or
+    periodically) is re-posed over the word of its ``n`` returns; one return
+    would give a one-half-stride word that is no re-posing of it.
+    """
+    if n == 1:
+        return discover(system, p, q, mirrored=closing == "symmetry")
+    rm = ReturnMap(system, p, mirrored=closing == "symmetry",
+                   options=SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0 * n))
+    q = np.asarray(q, float)
+    r = rm.evaluate(q, crossings=n)
+    if not r.success:
+        raise NoReturnError(f"no {n} returns from q = {q.tolist()}: {r.message}")
+    return GaitGuess(q, tuple(r.events), r.simulation)
+
+
 def reposings(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...], closing: str,
               kind: str = "", segment: int | None = None,
               guard: str | None = None) -> list[Reposing]:
     """Candidate re-posings of an orbit near section state ``q`` at parameters ``p``.
 
-    The word simulated from ``q`` and the :func:`reposed_words` of the failed
-    admissibility check ``(kind, segment, guard)``, in that order, without
-    ``old``, repeats and words that are no schedule of ``system``.
+    The word simulated from ``q`` (over as many half-strides as ``old`` has: a
+    period-``n`` orbit is re-posed over ``n`` returns) and the
+    :func:`reposed_words` of the failed admissibility check ``(kind, segment,
+    guard)``, in that order, without ``old``, repeats and words that are no
+    schedule of ``system``.
     """
     try:
-        found = discover(system, p, q, mirrored=closing == "symmetry")
+        found = _discover(system, p, q, closing, _half_strides(system, old))
     except NoReturnError:
         found = None
     out: list[Reposing] = []
@@ -387,7 +416,8 @@ CROSSING_TOL = 1e-6
 
 
 def simulator_evidence(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...],
-                       mirrored: bool, q_old: np.ndarray | None = None) -> dict:
+                       mirrored: bool, q_old: np.ndarray | None = None,
+                       crossings: int | None = None) -> dict:
     """The simulator's return map at parameters ``p`` near ``q``: a fixed point or not.
 
     Root-solves ``S P(q) - q = 0`` from ``q`` (``scipy.optimize.root``, hybr)
@@ -395,12 +425,16 @@ def simulator_evidence(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...
     ``q`` and at the root and the residual at ``q`` itself. ``q_old`` is the
     old word's (inadmissible) orbit at ``p``: a root in the old word at it is
     that orbit with the offending guard crossing stepped over, not a fixed
-    point of the hybrid map (``spurious``).
+    point of the hybrid map (``spurious``). ``crossings``: section crossings of
+    one return, default the half-strides of ``old`` (the ``n``-fold map of a
+    period-``n`` orbit, mirrored once at its end when ``mirrored``).
     """
-    rm = ReturnMap(system, p, mirrored=mirrored, options=_SIM_EVIDENCE)
-    out: dict = {"old_word": list(old)}
+    n = _half_strides(system, tuple(old)) if crossings is None else int(crossings)
+    opts = _SIM_EVIDENCE if n == 1 else replace(_SIM_EVIDENCE, t_max=_SIM_EVIDENCE.t_max * n)
+    rm = ReturnMap(system, p, mirrored=mirrored, options=opts)
+    out: dict = {"old_word": list(old), "crossings": n}
     try:
-        r0 = rm.evaluate(q)
+        r0 = rm.evaluate(q, crossings=n)
         out["word_at_start"] = list(r0.events) if r0.success else None
         out["residual_at_start"] = (float(np.max(np.abs(r0.q - q))) if r0.success
                                     else math.inf)
@@ -410,14 +444,14 @@ def simulator_evidence(system, p: np.ndarray, q: np.ndarray, old: tuple[str, ...
         return out
 
     def F(x):
-        r = rm.evaluate(x)
+        r = rm.evaluate(x, crossings=n)
         return (r.q - x) if r.success else np.full(len(x), 1e3)
 
     try:
         root = scipy.optimize.root(F, np.asarray(q, float), method="hybr",
                                    options={"xtol": 1e-12})
         res = float(np.max(np.abs(F(root.x))))
-        rr = rm.evaluate(root.x)
+        rr = rm.evaluate(root.x, crossings=n)
         word = list(rr.events) if rr.success else None
         spurious = bool(q_old is not None and word == list(old)
                         and np.max(np.abs(root.x - q_old)) <= CROSSING_TOL)
@@ -627,9 +661,11 @@ def change_sequence(branch: Branch, st: State, pt: BranchPoint, w, mu_s, t, ds: 
     sim["param"] = mu_sim_s * scale
     if before_sol.converged:
         # the same map on the branch's side, at the branch's orbit: the size of a jump
+        n = _half_strides(system, tuple(old))
         rm = ReturnMap(system, st.corr.P(st.base_P, mu_a_s)[: system.np], mirrored=mirrored,
-                       options=_SIM_EVIDENCE)
-        r = rm.evaluate(before_sol.q0)
+                       options=_SIM_EVIDENCE if n == 1 else
+                       replace(_SIM_EVIDENCE, t_max=_SIM_EVIDENCE.t_max * n))
+        r = rm.evaluate(before_sol.q0, crossings=n)
         sim["residual_before"] = (float(np.max(np.abs(r.q - before_sol.q0))) if r.success
                                   else math.inf)
         sim["param_before"] = mu_a_s * scale

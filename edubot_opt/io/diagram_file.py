@@ -10,7 +10,7 @@ and the SHA-256 of the canonical payload)::
       "payload": {
         "model": {"name", "family", "info", "state_names", "parameter_names", "chart_names"},
         "param", "range": [lo, hi], "parameters", "options", "status", "message", "elapsed",
-        "seeds": [...], "seeded": [...],
+        "seeds": [...], "seeded": [...], "searches": [...],
         "branches": [{
           "id", "seed_key", "seed_param", "period", "origin", "parent", "merged",
           "words", "stability", "jumps", "status", "success", "message",
@@ -26,7 +26,9 @@ time period in s) plus ``half_strides``, the family's period in half-strides.
 ``jumps`` lists the located sequence changes across which the touchdown state
 jumps (the re-posed orbit is another one). ``ends`` says, for each half,
 where and why it ended, with the evidence (the end marker's record, the last
-located sequence change). ``halves`` are the complete branch documents of
+located sequence change). ``searches`` records every search for an orbit at one value (the symmetric
+hop at ``k1 = k2``): found, with the orbit and the families it meets, or not,
+with what was tried and why none exists. ``halves`` are the complete branch documents of
 :func:`~edubot_opt.io.persistence.branch_document` (each with its own
 checksum), from which :func:`load_diagram` rebuilds the branches, so a
 diagram resumes like a branch.
@@ -42,7 +44,7 @@ from pathlib import Path
 from edubot_opt.continuation import ContinuationOptions
 from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.core.files import write_atomic
-from edubot_opt.core.jsonio import multipliers_json
+from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 from edubot_opt.io.persistence import (
     branch_document,
     branch_from_document,
@@ -164,6 +166,7 @@ def diagram_summary(diagram: Diagram, system: HybridSystem | None = None) -> dic
         "status": diagram.status.value, "success": diagram.success,
         "message": diagram.message, "elapsed": diagram.elapsed,
         "seeds": [dict(s) for s in diagram.seeds], "seeded": list(diagram.seeded),
+        "searches": [to_jsonable(dict(s)) for s in diagram.searches],
         "branches": branches,
     }
 
@@ -212,6 +215,8 @@ def diagram_from_document(doc, source: str = "<document>") -> Diagram:
                     {k: float(v) for k, v in p["parameters"].items()},
                     _options(p["options"], source),
                     seeds=[dict(s) for s in p["seeds"]], seeded=list(p["seeded"]),
+                    # files written before point searches existed have none
+                    searches=[dict(s) for s in p.get("searches", [])],
                     status=DiagramStatus(p["status"]), message=p["message"],
                     elapsed=float(p["elapsed"]))
         for i, rec in enumerate(raw["branches"]):

@@ -59,6 +59,7 @@ __all__ = [
     "sweep_roll", "RollTrend", "roll_trend", "PaperResults", "compute_results", "Claim",
     "evaluate_claims", "VERDICTS", "diagram_providers", "compute_diagram", "FateStatus",
     "GaitFate", "gait_fate", "family_lines", "fate_lines", "named_families", "roll_chain",
+    "symmetric_hop_search", "orbit_name", "stretch_family",
 ]
 
 #: spring constants of the paper's simulations (Figs. 5-7), N/m
@@ -834,8 +835,9 @@ def diagram_providers(system: HybridSystem, gaits: Mapping[str, GaitRecord], lo:
     The named gaits (``gaits``, solved at ``k1 = lo``) come first so the families
     they start carry the lowest ids; ``settle = 0`` leaves the settling provider out.
     The settling provider simulates ``edubot_opt_problems.edubot.SETTLE_GRID`` for
-    ``settle`` returns at each sample value and solves the states that settled onto a period-one or
-    period-two orbit.
+    ``settle`` returns at each sample value and solves the states that settled onto an orbit
+    of period one to ``study.diagram.SETTLE_MAX_PERIOD`` half-strides (the period-three
+    rocking gait at ``k1 = k2`` among them).
     """
     from edubot_opt.study.diagram import SeedProvider, settling_provider
 
@@ -857,6 +859,8 @@ def compute_diagram(system: HybridSystem, params: Mapping[str, float],
 
     ``path``: a diagram file; an existing one of the same study is resumed (its
     finished families kept) and the file is rewritten after every finished half.
+    The symmetric hop is searched at ``k1 = k2`` (:func:`symmetric_hop_search`) and
+    recorded in the diagram's ``searches``, found or with why none exists.
     """
     from edubot_opt.continuation import ContinuationOptions
     from edubot_opt.io.diagram_file import load_diagram, save_diagram
@@ -879,10 +883,65 @@ def compute_diagram(system: HybridSystem, params: Mapping[str, float],
     def resume(branch, to, opt, on_point):
         return resume_branch(branch, to=to, options=opt, on_point=on_point)
 
+    hop = symmetric_hop_search(system, params, "k1")
     return collect_diagram(system, {**params, "k1": lo}, "k1", lo, hi,
                            diagram_providers(system, gaits, lo, settle), options,
+                           searches=[hop] if hop is not None else [],
                            previous=previous, resume=resume, progress=progress,
                            on_change=save)
+
+
+def symmetric_hop_search(system: HybridSystem, params: Mapping[str, float], param: str):
+    """The search for the symmetric vertical hop at ``k1 = k2``, for a diagram in ``param``.
+
+    The hop (``th = thd = 0``, both legs together: coincident events,
+    :func:`edubot_opt_problems.edubot.edubot_symmetric_hop`) exists only where
+    ``k1 = k2`` (and ``B1 = B2`` when damped), so it is no family of a diagram
+    in ``k1``: it is searched at ``k1 = k2`` (``param = 'k2'``: at ``k2 = k1``)
+    and recorded as found, with its one-sided Floquet analysis and stability
+    verdict, or not found, with why none exists (the vertical return map's
+    gain for ``edubot``, the torque of ``B1 != B2`` for ``edubot-paper``).
+    The conservative model is solved at the energy ``E0`` of the named gaits.
+
+    Returns
+    -------
+    PointSearch or None
+        ``None`` for a parameter other than ``k1`` or ``k2``, or a model not
+        built by ``edubot_model``.
+    """
+    from edubot_opt.core.errors import GaitError
+    from edubot_opt.study.diagram import PointOrbit, PointSearch, SearchStatus
+
+    variant = system.info.get("variant")
+    if system.info.get("family") != "edubot" or variant not in edubot.VARIANTS or \
+            param not in ("k1", "k2"):
+        return None
+    other = "k2" if param == "k1" else "k1"
+    value = float(params[other])
+    word = edubot.SYMMETRIC_HOP_WORDS[variant]
+    what = (f"the symmetric vertical hop {word} (th = thd = 0, both legs together) at "
+            f"{param} = {other} = {value:g}" + (" on the energy level E0" if variant ==
+                                               "conservative" else ""))
+
+    def search(p: dict[str, float]):
+        try:
+            gait = edubot.edubot_symmetric_hop(system, p)
+        except GaitError as exc:  # not invariant, or no fixed point of the vertical map
+            return PointOrbit(SearchStatus.NOT_FOUND, " ".join(str(exc).split()),
+                              {"sequence": word})
+        rec = gait.to_dict()
+        if not gait.success:
+            return PointOrbit(SearchStatus.NOT_FOUND, f"the hop's BVP {gait.status.value}: "
+                              f"{gait.message}", rec)
+        one = rec["one_sided"]
+        radii = sorted({round(o["spectral_radius"], 4) for o in one["orders"] if o["occurs"]})
+        msg = (f"found: hd = {gait.q0[0]:.8g} m/s, period {gait.period:.4g} s; "
+               f"{one['verdict']} (spectral radii of the occurring orders of the coincident "
+               f"events: {', '.join(f'{r:g}' for r in radii)}; {one['message']})")
+        return PointOrbit(SearchStatus.FOUND, msg, rec, (np.asarray(gait.z0, float),),
+                          bool(one["stable"]))
+
+    return PointSearch("symmetric_hop", value, search, what)
 
 
 class FateStatus(str, Enum):
@@ -1395,7 +1454,7 @@ def _claim_trend_diagram(results: PaperResults) -> Claim | None:
            f"{tr.k_range[0]:.6g}..{tr.k_range[1]:.6g} ({tr.n} stable points of "
            f"{len(chain)} families; k2 = {k2:g})")
     if gaps:
-        ev += "; no stable period-one or -two family on " + ", ".join(
+        ev += "; no stable family on " + ", ".join(
             f"k1 = {a:.6g}..{b:.6g}" for a, b in gaps)
     if k[-1] < k2 - 1e-6 * k2:
         ev += f"; none beyond k1 = {k[-1]:.6g}"
@@ -1480,19 +1539,100 @@ def fate_lines(results: PaperResults) -> list[str]:
         lines.append(text)
     at_k2 = [f for f in d.branches if f.points and max(p.param for p in f.points) >= k2 - tol]
     lines.append("families reaching k1 = k2: " + (", ".join(f.label for f in at_k2)
-                                                  if at_k2 else "none of period one or two"))
+                                                  if at_k2 else "none"))
+    for rec in d.searches:
+        meets = [m for m in rec.get("families", []) if m["meets"]]
+        text = f"the {rec['name'].replace('_', ' ')} at k1 = k2 = {rec['param']:g}: " \
+            f"{rec['status'].replace('_', ' ')}: {rec['message']}"
+        if meets:
+            text += "; it is the k1 = k2 point of " + ", ".join(
+                f"family {m['branch']} (touchdowns {m['distance']:.2g} apart)" for m in meets)
+        elif rec.get("families"):
+            m = rec["families"][0]
+            text += (f"; no family reaches it (nearest: family {m['branch']}, touchdowns "
+                     f"{m['distance']:.3g} apart)")
+        lines.append(text)
     return lines
 
 
-def _run_text(k1: float, run: PerturbationResult) -> str:
+#: a settled stretch lies on a diagram family when its touchdowns come this close (max
+#: norm, chart) to the family's touchdown at the run's k1: a kicked run has settled to
+#: ~1e-5 after 20 touchdowns (Fig. 6 runs), distinct orbits are 1e-2 and more apart
+STRETCH_FAMILY_TOL = 1e-3
+
+
+def _stretch_rows(run: PerturbationResult, j: int) -> np.ndarray:
+    """The canonical touchdown charts of stretch ``j`` of ``run`` (before the first kick: 0)."""
+    edges = [0, *run.kick_at, len(run.touchdown_chart)]
+    if j + 1 >= len(edges):
+        return run.touchdown_chart[:0]
+    return run.touchdown_chart[edges[j]:edges[j + 1]]
+
+
+def stretch_family(run: PerturbationResult, j: int, diagram, window: int = 6):
+    """The diagram family stretch ``j`` of ``run`` settled onto, with its distance, or ``None``.
+
+    The last ``window`` touchdowns of the stretch (canonical chart) are compared
+    with each family's touchdown at the run's ``k1`` (interpolated between the
+    bracketing points; the interpolation's error bound, the change between
+    them, is added to :data:`STRETCH_FAMILY_TOL`).
+    """
+    if diagram is None:
+        return None
+    rows = _stretch_rows(run, j)[-window:]
+    if not len(rows) or not np.all(np.isfinite(rows)):
+        return None
+    k1 = run.params.get(diagram.param, math.nan)
+    best = None
+    for fam in diagram.branches:
+        pts = fam.points
+        for a, b in zip(pts, pts[1:], strict=False):
+            if (a.param - k1) * (b.param - k1) > 0 or a.param == b.param:
+                continue
+            f = (k1 - a.param) / (b.param - a.param)
+            q = (1 - f) * a.q0 + f * b.q0
+            d = float(np.min(np.max(np.abs(rows - q[None, :]), axis=1)))
+            bound = float(np.max(np.abs(b.q0 - a.q0)))
+            if d <= STRETCH_FAMILY_TOL + bound and (best is None or d < best[1]):
+                best = (fam, d)
+    return best
+
+
+def orbit_name(run: PerturbationResult, j: int, diagram=None, short: bool = False) -> str:
+    """The orbit stretch ``j`` settled onto, in words (never a period-n orbit as a named gait).
+
+    A stretch is the dominant or suppressed gait only when it settled onto that
+    period-one fixed point (its label); any other orbit is named by its period,
+    the leg landing first and, with a diagram, the family it lies on (word and
+    period; ``short``: its id and period only).
+    """
+    sgl = run.segments[j]
+    if sgl.label == "none":
+        return "no orbit (the run stopped)"
+    lands = f", {sgl.lands_first} leg first" if sgl.lands_first else ""
+    found = stretch_family(run, j, diagram)
+    on = ""
+    if found is not None:
+        fam, d = found
+        words = fam.words
+        word = " ".join(words[0]) if words else "?"
+        on = (f" on diagram family {fam.id} (P{fam.period})" if short else
+              f" on diagram family {fam.id} ({fam.period} half-stride(s), word {word}; "
+              f"touchdowns {d:.2g} away)")
+    if sgl.label in run.fixed_points:
+        return f"the {sgl.label} gait (period one{lands}{';' if on else ''}{on})"
+    what = f"a period-{sgl.period} orbit" if sgl.period else "no settled orbit"
+    return what + lands + on
+
+
+def _run_text(k1: float, run: PerturbationResult, diagram=None) -> str:
     """One line for the run, then one indented line per stretch (see :class:`Claim`)."""
     segs = []
     for j, sgl in enumerate(run.segments):
         where = "before the kicks" if j == 0 else f"after kick {j}"
-        per = f", period {sgl.period}" if sgl.period else ""
         dist = ", ".join(f"d({n}) = {d:.3g}" for n, d in sgl.distances.items())
-        lands = f", {sgl.lands_first} leg first" if sgl.lands_first else ""
-        segs.append(f"  {where}: {sgl.label}{per}{lands}{' (' + dist + ')' if dist else ''}")
+        segs.append(f"  {where}: {orbit_name(run, j, diagram)}"
+                    f"{' (' + dist + ')' if dist else ''}")
     fps = ", ".join(run.fixed_points) or "none found"
     tail = f"run {run.status}" + (f" ({run.message})" if run.status != "completed" else "")
     return "\n".join([f"k1 = {k1:g} (fixed points: {fps}); {tail}", *segs])
@@ -1505,26 +1645,36 @@ def _indent(text: str) -> str:
 def _perturbation_parts(a: PerturbationResult, b: PerturbationResult) -> tuple[str, str]:
     """Verdicts of the rejection run ``a`` and the switching run ``b``.
 
-    Gaits are told apart as the paper does, by the spring that lands first
-    (:attr:`PerturbationResult.kinds`): a stretch on another soft-first orbit
-    than the start counts as the same (dominant) gait.
+    Orbits are told apart by what they are, not only by the spring landing
+    first: a stretch is the dominant or suppressed gait only on that
+    period-one fixed point (its label). Rejection: every stretch after a kick
+    is the gait the run started on (another orbit landing on the same spring,
+    e.g. a period-two one, is no rejection). Switching: both named gaits among
+    the stretches and a change between them; a switch onto any other orbit is
+    none of the paper's (the evidence names that orbit).
     """
-    # part A: every stretch after a kick settles to the gait kind it started on
-    ka = a.kinds
-    if a.classifications[0] in a.fixed_points and ka[0] in GAITS:
-        part_a = "holds" if all(k == ka[0] for k in ka[1:]) else "fails"
+    la = a.classifications
+    if la[0] in a.fixed_points and la[0] in GAITS:
+        part_a = "holds" if all(lab == la[0] for lab in la[1:]) else "fails"
     else:
         part_a = "undetermined"
-    # part B: both gait kinds among the stretches, and at least one change
-    kb = b.kinds
-    named = [k for k in kb if k in GAITS]
-    if len(set(named)) >= 2 and any(kb[j] != kb[j - 1] for j in range(1, len(kb))):
+    lb = b.classifications
+    named = [lab for lab in lb if lab in GAITS and lab in b.fixed_points]
+    if len(set(named)) >= 2 and any(lb[j] != lb[j - 1] for j in range(1, len(lb))):
         part_b = "holds"
     elif not b.fixed_points and not any(s.lands_first for s in b.segments):
         part_b = "undetermined"
     else:
         part_b = "fails"
     return part_a, part_b
+
+
+def _switches(run: PerturbationResult, diagram=None) -> str:
+    """What each kick that changed the orbit switched the system from and to, in words."""
+    names = [orbit_name(run, j, diagram, short=True) for j in range(len(run.segments))]
+    moves = [f"kick {j}: {names[j - 1]} -> {names[j]}" for j in range(1, len(names))
+             if names[j] != names[j - 1]]
+    return "; ".join(moves) if moves else "no kick changes the orbit"
 
 
 def _combine(part_a: str, part_b: str) -> str:
@@ -1534,7 +1684,8 @@ def _combine(part_a: str, part_b: str) -> str:
 
 
 def _claim_perturbations(runs: Mapping[float, PerturbationResult],
-                         shifted: Mapping[float, PerturbationResult] | None = None) -> Claim:
+                         shifted: Mapping[float, PerturbationResult] | None = None,
+                         diagram=None) -> Claim:
     k_rej, k_sw = PERTURBATION_K1
     s = (f"at k1 = {k_rej:g} the Fig. 6 perturbations are rejected (same gait again); at "
          f"k1 = {k_sw:g} they switch the system between the dominant and suppressed gaits")
@@ -1544,19 +1695,25 @@ def _claim_perturbations(runs: Mapping[float, PerturbationResult],
     part_a, part_b = _perturbation_parts(a, b)
     verdict = _combine(part_a, part_b)
     kicks = ", ".join(map(str, a.kick_at))
-    head = f"kicks at touchdowns {kicks}: rejection at {k_rej:g}: {part_a}; switching at " \
-        f"{k_sw:g}: {part_b}"
+    missing = [g for g in GAITS if g not in b.fixed_points]
+    absent = (f"; no {' or '.join(missing)} period-one gait found at k1 = {k_sw:g}"
+              if missing else "")
+    head = (f"kicks at touchdowns {kicks}: rejection at {k_rej:g}: {part_a} "
+            f"({_switches(a, diagram)}); switching at {k_sw:g}: {part_b} "
+            f"({_switches(b, diagram)}{absent})")
     runs = [f"kicks at touchdowns {kicks}: rejection {part_a}, switching {part_b}",
-            _indent(_run_text(k_rej, a)), _indent(_run_text(k_sw, b))]
+            _indent(_run_text(k_rej, a, diagram)), _indent(_run_text(k_sw, b, diagram))]
     if shifted and k_rej in shifted and k_sw in shifted:
         sa, sb = shifted[k_rej], shifted[k_sw]
         pa, pb = _perturbation_parts(sa, sb)
         other = _combine(pa, pb)
         same = "the same verdict" if other == verdict else f"a different verdict ({other})"
         skicks = ", ".join(map(str, sa.kick_at))
-        head += f"; the other stride phase (kicks at touchdowns {skicks}) gives {same}"
+        head += (f"; the other stride phase (kicks at touchdowns {skicks}) gives {same} "
+                 f"(switching at {k_sw:g}: {_switches(sb, diagram)})")
         runs += [f"kicks at touchdowns {skicks} (the other stride phase): rejection {pa}, "
-                 f"switching {pb}", _indent(_run_text(k_rej, sa)), _indent(_run_text(k_sw, sb))]
+                 f"switching {pb}", _indent(_run_text(k_rej, sa, diagram)),
+                 _indent(_run_text(k_sw, sb, diagram))]
     ev = "\n".join([head, *runs])
     return Claim("v", s, verdict, ev)
 
@@ -1574,16 +1731,20 @@ def evaluate_claims(results: PaperResults) -> list[Claim]:
     gaits; with a diagram (full mode) it is judged over the whole range instead,
     along :func:`roll_chain` (the stable dominant family, then each stable family
     taking over): a rise along these continued branches fails, saying where; (v) holds when
-    every stretch after a kick at the first ``k1`` settles
-    to the gait kind it started on and the stretches at the second ``k1`` include
-    both kinds (kinds by the spring landing first, as the paper tells its gaits
-    apart; exact fixed points in the evidence), for the paper's kick touchdowns (the evidence
-    adds the runs with the kicks one touchdown later, the other stride phase).
+    every stretch after a kick at the first ``k1`` settles back onto the gait it
+    started on and the stretches at the second ``k1`` include both the dominant and the
+    suppressed gait with a switch between them, for the paper's kick touchdowns (the evidence
+    adds the runs with the kicks one touchdown later, the other stride phase). A
+    stretch is one of these gaits only on its period-one fixed point: a kick onto
+    another orbit (a period-two one landing on the same spring, say) is neither a
+    rejection nor the paper's switch, and the evidence names it (:func:`orbit_name`:
+    period, spring landing first and, with a diagram, its family's word and period).
     """
     return [
         _claim_conservative(results.conservative),
         _claim_two_gaits(results.gaits, results.params),
         _claim_tilt(results.gaits, results.sweep),
         _claim_trend_diagram(results) or _claim_trend(results.sweep, results.params["k2"]),
-        _claim_perturbations(results.perturbations, results.perturbations_shifted),
+        _claim_perturbations(results.perturbations, results.perturbations_shifted,
+                             results.diagram),
     ]

@@ -49,7 +49,9 @@ from edubot_opt.core.options import check_range
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.solve import GaitSolution
 
-__all__ = ["SeedProvider", "settling_provider", "SETTLED_TOL", "DiagramOptions",
+__all__ = ["SeedProvider", "settling_provider", "settled_start", "SETTLED_TOL",
+           "SETTLE_MAX_PERIOD", "SearchStatus", "PointOrbit", "PointSearch", "meeting_families",
+           "DiagramOptions",
            "DiagramStatus", "DiagramBranch", "Diagram",
            "collect_diagram", "orbit_period", "orbit_distance", "touchdowns",
            "stability_segments"]
@@ -92,9 +94,103 @@ class SeedProvider:
     values: tuple[float, ...] | None = None
 
 
-#: settled iterates count as a fixed point of P or P^2 when this close (max norm); the
+class SearchStatus(str, Enum):
+    """Outcome of a :class:`PointSearch` (:attr:`PointOrbit.status`)."""
+
+    FOUND = "found"  #: the orbit exists at the search's value
+    NOT_FOUND = "not_found"  #: the search ran and says why no such orbit exists there
+    FAILED = "failed"  #: the search raised an error (its message is recorded)
+    SKIPPED = "skipped"  #: the value lies outside the diagram's range
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class PointOrbit:
+    """What a :class:`PointSearch` found at its value: the orbit, or why there is none.
+
+    Attributes
+    ----------
+    status, message
+        :class:`SearchStatus` and the outcome in words (for ``not_found``: why
+        none exists, the evidence of the search).
+    record
+        JSON-ready details: the orbit (word, section state, period, multipliers
+        or one-sided analysis, stability) or what was tried.
+    touchdowns
+        The orbit's section states (physical frame, like ``BranchPoint.z0``), to
+        compare it with the families at its value; empty when not found.
+    stable
+        Its stability verdict, ``None`` if not found or not decided.
+    """
+
+    status: SearchStatus
+    message: str
+    record: dict = field(default_factory=dict)
+    touchdowns: tuple[np.ndarray, ...] = ()
+    stable: bool | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.status is SearchStatus.FOUND
+
+
+@dataclass(frozen=True)
+class PointSearch:
+    """A search for an orbit that exists at one parameter value only, not as a family.
+
+    EduBot's symmetric vertical hop needs ``k1 = k2`` (the vertical motion is
+    invariant only there) and has coincident events: it is searched at that
+    value and recorded in the diagram with the families it meets, or with the
+    evidence why none exists; it is not continued.
+
+    Attributes
+    ----------
+    name
+        Short name, part of its key (``name@value``: a resumed diagram does not search again).
+    value
+        The parameter value it is searched at.
+    search
+        ``search(params) -> PointOrbit``.
+    what
+        What is searched for, in words (recorded with the outcome).
+    """
+
+    name: str
+    value: float
+    search: Callable[[dict[str, float]], PointOrbit]
+    what: str = ""
+
+
+#: settled iterates count as a fixed point of ``(S P)^n`` when this close (max norm); the
 #: BVP solve converges onto the orbit from there
 SETTLED_TOL = 1e-4
+#: longest period (half-strides) a settled simulation is tested for: EduBot's rocking gait
+#: at k1 = k2 repeats after three; eight allows one more period doubling of a period-four
+#: orbit and stays well inside the default 40 settling returns (each period needs one
+#: more iterate than its length)
+SETTLE_MAX_PERIOD = 8
+
+
+def settled_start(iterates: np.ndarray, tol: float,
+                  max_period: int) -> tuple[int, np.ndarray] | None:
+    """The period ``n`` of settled (mirrored) return-map iterates and the orbit's start.
+
+    ``n`` is the smallest ``n <= max_period`` with ``|z_N - z_{N-n}| < tol`` (max
+    norm) for the last iterate ``z_N``; the start is the largest (lexicographic)
+    of the last ``n`` iterates, so it does not depend on how many returns were
+    simulated or where on the orbit the grid state entered it. ``None`` when
+    no period is found.
+    """
+    z = np.asarray(iterates, float)
+    for n in range(1, max_period + 1):
+        if len(z) <= n:
+            return None
+        if float(np.max(np.abs(z[-1] - z[-1 - n]))) < tol:
+            last = z[len(z) - n:]
+            return n, max(last, key=lambda c: tuple(c))
+    return None
 
 
 def settling_provider(system: HybridSystem,
@@ -102,13 +198,19 @@ def settling_provider(system: HybridSystem,
                                                                   Sequence[Sequence[float]]],
                       settle: int,
                       energy_of: Callable[[Mapping[str, float]], float | None] | None = None,
-                      tol: float = SETTLED_TOL) -> SeedProvider:
-    """Seeds of the orbits that a grid of section states settles onto (period one or two).
+                      tol: float = SETTLED_TOL,
+                      max_period: int = SETTLE_MAX_PERIOD) -> SeedProvider:
+    """Seeds of the orbits that a grid of section states settles onto (period 1 to ``max_period``).
 
     At each parameter value every state of ``grid`` is iterated ``settle`` times by
-    the (mirrored) return map; states that settled onto a fixed point of ``P`` or
-    ``P^2`` (to ``tol``) are solved as a period-one gait, or as a two-half-stride
-    orbit without the mirror over the word of its two returns.
+    the (mirrored) return map ``S P``; a state that settled onto a fixed point of
+    ``(S P)^n`` (to ``tol``, :func:`settled_start`) is solved as a period-one gait
+    (``n = 1``), a two-half-stride orbit without the mirror over the word of its
+    two returns (``n = 2``), or the ``n``-half-stride orbit of
+    :func:`~edubot_opt.orbit.periodic.solve_period_n` (``n >= 3``: closing with
+    ``S^n``, the symmetry for odd ``n``). States that settle onto an orbit already
+    found at this value (any of its ``n`` touchdowns within 1e-3) are not solved
+    again.
 
     Parameters
     ----------
@@ -123,35 +225,45 @@ def settling_provider(system: HybridSystem,
         models), else ``None``.
     tol
         Max-norm distance of settled iterates.
+    max_period
+        Longest period (half-strides) tested for.
     """
     from edubot_opt.core.errors import NoReturnError
     from edubot_opt.orbit.gaits import solve_gait
+    from edubot_opt.orbit.periodic import solve_period_n
     from edubot_opt.orbit.transcription import TranscriptionOptions
     from edubot_opt.sim.returnmap import ReturnMap
     from edubot_opt.sim.simulate import SimOptions
 
+    check_range("settling_provider", "max_period", max_period, 1, 64, integer=True)
     sim = SimOptions(rtol=1e-9, atol=1e-11, t_max=5.0)
 
     def seeds(params):
         energy = energy_of(params) if energy_of is not None else None
         starts = grid(params) if callable(grid) else grid
         rm = ReturnMap(system, params, options=sim)
-        found: list[tuple[int, np.ndarray]] = []
+        # (period, start, the touchdowns of the last period)
+        found: list[tuple[int, np.ndarray, np.ndarray]] = []
         for q in (np.asarray(s, float) for s in starts):
             it = rm.iterate(q, settle)
             if len(it) < settle + 1 or not np.all(np.isfinite(it[-1])):
                 continue  # no return: fell, rolled over or came to rest
-            period = next((k for k in (1, 2) if np.max(np.abs(it[-1] - it[-1 - k])) < tol),
-                          None)
-            if period is None or any(k == period and np.max(np.abs(z - it[-1])) < 1e-3
-                                     for k, z in found):
+            got = settled_start(it, tol, max_period)
+            if got is None:
                 continue
-            found.append((period, it[-1]))
+            period, start = got
+            if any(k == period and np.min(np.max(np.abs(zs - it[-1]), axis=1)) < 1e-3
+                   for k, _, zs in found):
+                continue
+            found.append((period, start if period > 2 else it[-1], it[len(it) - period:]))
         out = []
-        for period, q in found:
+        for period, q, _ in found:
             try:
                 if period == 1:
                     out.append(solve_gait(system, params, q, energy=energy))
+                    continue
+                if period > 2:
+                    out.append(solve_period_n(system, params, q, period, energy=energy))
                     continue
                 # over two half-strides without the mirror: the word of two returns
                 plain = ReturnMap(system, params, mirrored=False, options=sim)
@@ -162,7 +274,10 @@ def settling_provider(system: HybridSystem,
                 continue
         return out
 
-    return SeedProvider(f"settle{settle}", seeds)
+    # the longest period is part of the name: a diagram file resumed with a longer one calls
+    # the provider again (its seeded calls name the old one)
+    return SeedProvider(f"settle{settle}" if max_period <= 2 else f"settle{settle}p{max_period}",
+                        seeds)
 
 
 @dataclass(frozen=True)
@@ -172,8 +287,8 @@ class DiagramOptions:
     Attributes
     ----------
     samples
-        Number of parameter values (evenly spread over the range, ends included)
-        at which providers without their own values are called.
+        Number of parameter values (evenly spread over the range, ends included;
+        the end ``hi`` for 1) at which providers without their own values are called.
     continuation
         Options of every continued half.
     switch
@@ -332,7 +447,7 @@ class Diagram:
     ``seeds`` logs every seed (key, parameter value, outcome: the family it
     started or joined, or why it was skipped); ``seeded`` lists the
     ``provider@value`` calls whose seeds were all used (a resumed diagram does
-    not call them again).
+    not call them again); ``searches`` the outcome of every :class:`PointSearch`.
     """
 
     model: str
@@ -344,6 +459,9 @@ class Diagram:
     branches: list[DiagramBranch] = field(default_factory=list)
     seeds: list[dict] = field(default_factory=list)
     seeded: list[str] = field(default_factory=list)
+    #: the outcome of every :class:`PointSearch` (found orbits with the families they meet,
+    #: or the evidence why none exists)
+    searches: list[dict] = field(default_factory=list)
     status: DiagramStatus = DiagramStatus.RUNNING
     message: str = ""
     elapsed: float = 0.0
@@ -679,10 +797,80 @@ def _resume_families(ctx: _Context, resume) -> None:
                 _run_half(ctx, fam, direction, None, resume)
 
 
+def meeting_families(d: Diagram, system: HybridSystem, value: float,
+                     touchdowns: Sequence[np.ndarray], tol: float) -> list[dict]:
+    """The families at ``value`` and their distance from an orbit with ``touchdowns``.
+
+    Each family whose points bracket ``value`` (or have a point within the
+    locating tolerance of it) is compared at ``value`` (its touchdown
+    interpolated between the bracketing points; :func:`orbit_distance`, so
+    the mirror image counts too). ``meets`` is true where the distance is
+    within ``tol`` plus the interpolation's error bound (the change between
+    the bracketing points; zero at a point on the value). Nearest first.
+    """
+    eps = d.options.continuation.locate_tol
+    p = system.param_vector(d.params | {d.param: float(value)})
+    out = []
+    for fam in d.branches:
+        pts = fam.points
+        best = None
+        for i, a in enumerate(pts):
+            if abs(a.param - value) <= eps:
+                cand = (orbit_distance(touchdowns, [a.z0], system, p), 0.0, a.param)
+            elif i + 1 < len(pts) and (a.param - value) * (pts[i + 1].param - value) < 0:
+                b = pts[i + 1]
+                f = (value - a.param) / (b.param - a.param)
+                z = (1 - f) * a.z0 + f * b.z0
+                cand = (orbit_distance(touchdowns, [z], system, p),
+                        float(np.max(np.abs(b.z0 - a.z0))),
+                        a.param if abs(a.param - value) <= abs(b.param - value) else b.param)
+            else:
+                continue
+            if best is None or cand[0] < best[0]:
+                best = cand
+        if best is not None:
+            out.append({"branch": fam.id, "label": fam.label, "distance": best[0],
+                        "bound": best[1], "nearest_param": float(best[2]),
+                        "meets": bool(best[0] <= tol + best[1])})
+    return sorted(out, key=lambda r: r["distance"])
+
+
+def _point_search(ctx: _Context, base: Mapping[str, float], search: PointSearch) -> None:
+    """Run ``search`` once (a resumed diagram keeps its record) and record the outcome."""
+    d = ctx.diagram
+    key = f"{search.name}@{search.value:.12g}"
+    if any(r.get("key") == key for r in d.searches):
+        return
+    rec: dict = {"key": key, "name": search.name, "param": float(search.value),
+                 "what": search.what}
+    eps = ctx.options.continuation.locate_tol
+    if not ctx.lo - eps <= search.value <= ctx.hi + eps:
+        orbit = PointOrbit(SearchStatus.SKIPPED, f"{ctx.param} = {search.value:g} lies outside "
+                           f"the range [{ctx.lo:g}, {ctx.hi:g}]")
+    else:
+        try:
+            orbit = search.search(_params_at(ctx, base, search.value))
+        except EdubotOptError as exc:
+            orbit = PointOrbit(SearchStatus.FAILED, " ".join(str(exc).split()))
+    rec.update(status=orbit.status.value, success=orbit.success, message=orbit.message,
+               stable=orbit.stable, **orbit.record)
+    if orbit.success and orbit.touchdowns:
+        rec["families"] = meeting_families(d, ctx.system, search.value, orbit.touchdowns,
+                                           ctx.options.merge_tol)
+    d.searches.append(rec)
+    if ctx.on_change is not None:
+        ctx.on_change(d)
+
+
 def sample_values(lo: float, hi: float, n: int) -> list[float]:
-    """``n`` values evenly spread over ``[lo, hi]`` (the middle one for ``n = 1``)."""
+    """``n`` values evenly spread over ``[lo, hi]``, ends included (``hi`` for ``n = 1``).
+
+    ``hi`` is always one of them: a study towards a limit (EduBot's ``k1 -> k2``)
+    asks its question there, and the gaits that exist only near it are found
+    there by settling and continued back.
+    """
     if n == 1:
-        return [0.5 * (lo + hi)]
+        return [float(hi)]
     return [float(v) for v in np.linspace(lo, hi, n)]
 
 
@@ -695,6 +883,7 @@ def collect_diagram(
     providers: Sequence[SeedProvider],
     options: DiagramOptions | None = None,
     extra: Sequence[tuple[str, GaitSolution]] = (),
+    searches: Sequence[PointSearch] = (),
     previous: Diagram | None = None,
     resume: Callable[[Branch, float, ContinuationOptions, Callable], Branch] | None = None,
     progress: Callable[[str], None] | None = None,
@@ -717,7 +906,12 @@ def collect_diagram(
         :class:`DiagramOptions`.
     extra
         ``(name, solution)`` seeds given directly (the hook for orbits found by
-        other searches, e.g. a symmetric hop); their value is the solution's.
+        other searches); their value is the solution's.
+    searches
+        :class:`PointSearch` objects: orbits that exist at one value only (e.g.
+        a symmetric hop at ``k1 = k2``), searched after the families are
+        collected and recorded in :attr:`Diagram.searches` with the families
+        they meet (:func:`meeting_families`).
     previous
         A diagram of the same study (loaded from a file): its finished families
         are kept, unfinished halves resumed with ``resume``, seeds already used
@@ -794,6 +988,8 @@ def collect_diagram(
             fam = _new_family(ctx, key, sol, mu, f"extra seed {name}", None, resume)
             if fam is not None:
                 _switch(ctx, fam, resume)
+        for search in searches:
+            _point_search(ctx, base, search)
     except KeyboardInterrupt:
         d.status, d.message = DiagramStatus.INTERRUPTED, "interrupted by the user"
         d.elapsed = elapsed0 + time.perf_counter() - t0
