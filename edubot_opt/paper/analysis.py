@@ -935,7 +935,7 @@ def symmetric_hop_search(system: HybridSystem, params: Mapping[str, float], para
                               f"{gait.message}", rec)
         one = rec["one_sided"]
         radii = sorted({round(o["spectral_radius"], 4) for o in one["orders"] if o["occurs"]})
-        msg = (f"found: hd = {gait.q0[0]:.8g} m/s, period {gait.period:.4g} s; "
+        msg = (f"hd = {gait.q0[0]:.8g} m/s, period {gait.period:.4g} s; "
                f"{one['verdict']} (spectral radii of the occurring orders of the coincident "
                f"events: {', '.join(f'{r:g}' for r in radii)}; {one['message']})")
         return PointOrbit(SearchStatus.FOUND, msg, rec, (np.asarray(gait.z0, float),),

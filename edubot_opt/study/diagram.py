@@ -852,8 +852,10 @@ def _point_search(ctx: _Context, base: Mapping[str, float], search: PointSearch)
             orbit = search.search(_params_at(ctx, base, search.value))
         except EdubotOptError as exc:
             orbit = PointOrbit(SearchStatus.FAILED, " ".join(str(exc).split()))
+    # the search's own outcome over the orbit record's (a solver's status and message)
+    rec.update(orbit.record)
     rec.update(status=orbit.status.value, success=orbit.success, message=orbit.message,
-               stable=orbit.stable, **orbit.record)
+               stable=orbit.stable)
     if orbit.success and orbit.touchdowns:
         rec["families"] = meeting_families(d, ctx.system, search.value, orbit.touchdowns,
                                            ctx.options.merge_tol)
