@@ -125,7 +125,8 @@ def test_period_three_is_a_fixed_point_of_the_three_fold_simulator_map(settled):
     assert np.array_equal(np.sort_complex(fl.full_stride), np.sort_complex(fl.multipliers**2))
 
 
-def test_period_and_sequence_reproduce_it_on_the_command_line(capsys, settled, damped, k2000):
+def test_period_and_sequence_reproduce_it_on_the_command_line(capsys, settled, damped, k2000,
+                                                              tmp_path):
     """``--period 3 --sequence WORD`` from a rounded touchdown: the same orbit, in JSON.
 
     Both solutions satisfy the same BVP to 1e-12 from different guesses; its Newton
@@ -137,9 +138,15 @@ def test_period_and_sequence_reproduce_it_on_the_command_line(capsys, settled, d
     th, hd, thd = (f"{v:.4f}" for v in (sol.q0[1], sol.q0[0], sol.q0[2]))
     code, out, err = run(capsys, "fixed-point", "--preset", "edubot-paper", "--set", "k1=2000",
                          "--period", "3", "--sequence", " ".join(sol.sequence),
-                         "--init", f"{th},{hd},{thd}", "--json")
+                         "--init", f"{th},{hd},{thd}", "--json",
+                         "--report", str(tmp_path / "p3.md"))
     assert code == 0, err
     d = json.loads(out)
+    # the --report path writes the period-3 report (see test_the_report_of_a_period_three_gait)
+    text = (tmp_path / "p3.md").read_text()
+    assert text.startswith("# Stability report: period-3 gait")
+    assert "- half-strides: 3" in text and "(one return: 3 half-strides)" in text
+    assert "Every touchdown of the orbit (3 half-strides" in text
     assert d["success"] and d["gait"] == "period-3" and d["closing"] == "symmetry"
     assert d["half_strides"] == 3 and "settling" not in d
     assert d["sequence"] == list(sol.sequence)
@@ -157,6 +164,36 @@ def test_period_and_sequence_reproduce_it_on_the_command_line(capsys, settled, d
     assert d["confirmation"]["predicted"] == pytest.approx(abs(mults[-1]), rel=1e-9)
     with pytest.raises(ModelError, match="has 1 half-strides"):
         solve_period_n(damped, k2000, sol.q0, 3, sequence="TD1 TD2 MC2 MC1 LO1 LO2 TD2")
+
+
+def test_the_report_of_a_period_three_gait(settled):
+    """The stability report of a period-n gait: every touchdown, the n-fold map's
+    multipliers, the whole physical period and the confirmation on the n-fold map."""
+    from edubot_opt.io.report import stability_report
+
+    _, sol = settled
+    text = stability_report(sol, preset="edubot-paper", overrides={"k1": 2000.0})
+    assert "- half-strides: 3" in text
+    assert "- period (3 half-strides, mirrored): " in text
+    assert "- whole physical period (6 half-strides): " in text
+    assert "Non-trivial multipliers per period (3 half-strides)" in text
+    assert "Whole physical period (6 half-strides: twice the mirrored period, the squares)" \
+        in text
+    sec = text.split("Every touchdown of the orbit (3 half-strides; it closes with the "
+                     "mirror, S x_end = z0)")[1].split("## Event sequence")[0]
+    rows = [ln for ln in sec.splitlines() if ln.startswith("| ")][2:]  # header, rule
+    tds = sol.touchdowns()
+    assert len(rows) == len(tds) == 3
+    for row, td in zip(rows, tds, strict=True):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[1] == f"`{td['event']}`" and cells[3] == f"`{td['mode']}`"
+        assert [float(c) for c in cells[4:]] == pytest.approx(
+            [td[n] for n in ("h", "hd", "th", "thd")], rel=1e-9, abs=1e-12)
+    # the simulated confirmation iterates the three-fold mirrored map: growth 0.0076
+    conf = text.split("## Confirmation by simulation")[1]
+    assert "- verdict: **confirmed**" in conf and "(one return: 3 half-strides)" in conf
+    lead = abs(sol.floquet().leading)
+    assert f"- predicted: modulus of the leading multiplier {lead:.7g}" in conf
 
 
 def test_period_one_equals_the_ordinary_fixed_point_and_period_two_its_double(damped):

@@ -246,8 +246,9 @@ def confirm_by_simulation(
     tol = max(rtol * predicted, atol)
     agree = abs(observed - predicted) <= tol
     verdict = "agrees with" if agree else "DISAGREES with"
+    per = "per return" if n_hs == 1 else f"per return (one return: {n_hs} half-strides)"
     msg = (f"perturbation {amplitude:g} along the leading eigenvector grows by {observed:.6g} "
-           f"per return (fit over n = {use[0]}..{use[-1]}, {stop}); this {verdict} "
+           f"{per} (fit over n = {use[0]}..{use[-1]}, {stop}); this {verdict} "
            f"|multiplier| = {predicted:.6g} (tolerance {tol:.3g})")
     return Confirmation(observed, predicted, agree, msg, mult, tuple(dist),
                         tuple(int(i) for i in use), amplitude, rtol, atol)
@@ -344,6 +345,20 @@ def _touchdown_lines(sol) -> list[str]:
         f"{n} = {_fmt(v)}" for n, v in zip(sec.chart_names, sol.q0, strict=True))]
     if first:
         lines.append(f"First event: `{sol.sequence[0]}` ({first}).")
+    n = sol.half_strides
+    if n > 1:
+        # a period-n orbit has n distinct touchdowns: list every one (physical frame)
+        closing = sol.bvp.options.closing
+        how = ("closes with the mirror, S x_end = z0" if closing == "symmetry"
+               else "closes periodically, x_end = z0")
+        names = list(system.state_names)
+        rows = [[str(k), f"`{td['event']}`", _fmt(td["time"]), f"`{td['mode']}`",
+                 *(_fmt(td[name]) for name in names)]
+                for k, td in enumerate(sol.touchdowns())]
+        lines += ["", f"Every touchdown of the orbit ({n} half-strides; it {how}), physical "
+                  "frame, just before the event:", ""]
+        lines += _table(["k", "event", "t [s]", "mode before",
+                         *(f"{name} [{units.get(name) or '-'}]" for name in names)], rows)
     return lines
 
 
