@@ -14,10 +14,13 @@ hand-written return map of ``plain_edubot.py`` (``solve_ivp`` DOP853, rtol
 "branches". It finds only the period-one gaits a simulation settles onto
 (stable ones) and says nothing about where they end.
 
-Prints total time, points per second and branches of both, and the ratios.
-Run: ``python benchmarks/bench_diagram.py [--quick]`` (``--quick``: k1 in
-[1000, 1050], 1 sample, 10 settling returns; baseline on 3 values with 4
-start states: about a minute).
+Prints total time, points per second and branches of both, and the ratios,
+and what the diagram searched at one value (the symmetric hop at k1 = k2).
+Run: ``python benchmarks/bench_diagram.py [--quick] [--out FILE]`` (``--quick``:
+k1 in [1000, 1050], 1 sample, 10 settling returns; baseline on 3 values with 4
+start states: about a minute; ``--out``: also write our diagram file, every
+branch with its points, to FILE). The full run takes about 16 minutes on two
+shared cores (ours about 5, the baseline about 11).
 """
 
 from __future__ import annotations
@@ -42,9 +45,11 @@ from edubot_opt.cli.main import main  # noqa: E402
 from edubot_opt.model.presets import get_preset  # noqa: E402
 
 
-def ours(lo: float, hi: float, quick: bool) -> dict:
+def ours(lo: float, hi: float, quick: bool, out: str | None = None) -> dict:
     argv = ["diagram", "--preset", "edubot-paper", "--param", "k1", "--from", str(lo),
             "--to", str(hi), "--json"]
+    if out:
+        argv += ["--out", out]
     if quick:
         argv += ["--samples", "1", "--settle", "10"]
     out = io.StringIO()
@@ -92,6 +97,8 @@ def baseline(values, starts, settle: int) -> dict:
 def main_(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short range, about a minute")
+    ap.add_argument("--out", default=None, metavar="FILE",
+                    help="also write our diagram file (every branch, all points) to FILE")
     args = ap.parse_args(argv)
     lo, hi = (1000.0, 1050.0) if args.quick else (1000.0, 2000.0)
     if args.quick:
@@ -102,7 +109,7 @@ def main_(argv=None) -> int:
         values = list(np.arange(lo, hi + 1, 50.0))
         starts = list(itertools.product(*(EDUBOT_GRID[c] for c in ("hd", "th", "thd"))))
         settle = 40
-    o = ours(lo, hi, args.quick)
+    o = ours(lo, hi, args.quick, args.out)
     b = baseline(values, starts, settle)
     print(f"k1 in [{lo:g}, {hi:g}], edubot-paper")
     print(f"ours (edubot-opt diagram): {o['seconds']:8.1f} s, {o['points']:5d} points "
@@ -111,7 +118,12 @@ def main_(argv=None) -> int:
     for br in o["doc"]["branches"]:
         ends = "; ".join(f"{e['direction']} at {e['param']:.6g} ({e['reason']})"
                          for e in br["ends"])
-        print(f"  {br['label']}: {ends}")
+        lo_b = min((p["param"] for p in br["points"]), default=float("nan"))
+        hi_b = max((p["param"] for p in br["points"]), default=float("nan"))
+        print(f"  {br['label']}: {len(br['points'])} points on {lo_b:.6g}..{hi_b:.6g}; {ends}")
+    for rec in o["doc"].get("searches", []):
+        print(f"  search {rec['name']} at k1 = {rec['param']:g}: {rec['status']}: "
+              f"{rec['message']}")
     print(f"baseline (settle + scipy root on a {len(values)}-value grid, {len(starts)} "
           f"starts): {b['seconds']:8.1f} s, {b['points']:5d} points "
           f"({b['points'] / max(b['seconds'], 1e-9):.2f} / s), {b['branches']} words")
