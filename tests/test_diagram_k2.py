@@ -155,6 +155,15 @@ def test_the_conservative_hop_is_recorded_as_the_end_of_the_suppressed_family(tm
     radii = {round(o["spectral_radius"], 4) for o in rec["one_sided"]["orders"] if o["occurs"]}
     assert radii == {2.7968}
     assert rec["one_sided"]["verdict"] == "unstable" and "unstable" in rec["message"]
+    assert rec["touchdown"]["th"] == pytest.approx(0.0, abs=1e-12)
+    # drawn as a star at k1 = 2000 on the family's curve, named in the legend
+    from edubot_opt.viz.diagram import SEARCH_MARKER, plot_diagram
+
+    fig = plot_diagram(d, "th", system=cons)
+    stars = [ln for ln in fig.axes[0].get_lines() if ln.get_marker() == SEARCH_MARKER]
+    assert len(stars) == 1 and stars[0].get_xdata()[0] == 2000.0
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "symmetric hop (unstable)" in legend
     # kept by the file, and not searched again on resuming
     path = save_diagram(d, tmp_path / "hop.json", cons)
     back = load_diagram(path)

@@ -857,6 +857,8 @@ def _point_search(ctx: _Context, base: Mapping[str, float], search: PointSearch)
     rec.update(status=orbit.status.value, success=orbit.success, message=orbit.message,
                stable=orbit.stable)
     if orbit.success and orbit.touchdowns:
+        rec["touchdown"] = {n: float(v) for n, v in zip(ctx.system.state_names,
+                                                        orbit.touchdowns[0], strict=True)}
         rec["families"] = meeting_families(d, ctx.system, search.value, orbit.touchdowns,
                                            ctx.options.merge_tol)
     d.searches.append(rec)

@@ -4,7 +4,9 @@
 the parameter (stable solid, unstable dashed, special points and the ends of
 every half marked, each family labelled by its word and period);
 :func:`plot_diagram_max_roll` the largest roll over the orbit. They are the
-raw material of the paper's Fig. 7 and Fig. 8. Figures are built without
+raw material of the paper's Fig. 7 and Fig. 8. An orbit found by a point search
+(the symmetric hop at ``k1 = k2``) is a star at its value in :func:`plot_diagram`.
+Figures are built without
 ``pyplot`` (see :mod:`edubot_opt.viz.branch`, whose drawing helpers they share).
 """
 
@@ -32,6 +34,8 @@ __all__ = ["plot_diagram", "plot_diagram_max_roll", "plot_diagram_states"]
 
 #: marker of the end of a half (where it left the range, joined a family or ended)
 END_MARKER = "o"
+#: marker of an orbit found by a point search (the symmetric hop at k1 = k2)
+SEARCH_MARKER = "*"
 
 
 def _halves(diagram: Diagram):
@@ -63,12 +67,37 @@ def _wrapped(label: str, width: int = 48) -> str:
     return "\n".join([*lines, cur])
 
 
-def _legend(ax, seen: set, families=()) -> None:
+def _search_label(rec: dict) -> str:
+    stable = {True: "stable", False: "unstable"}.get(rec.get("stable"), "stability undecided")
+    return f"{rec['name'].replace('_', ' ')} ({stable})"
+
+
+def _mark_searches(ax, diagram: Diagram, value) -> list[dict]:
+    """A star at every orbit a point search found (its value, its touchdown); returns them."""
+    drawn = []
+    for rec in diagram.searches:
+        td = rec.get("touchdown")
+        if not rec.get("success") or not td:
+            continue
+        y = value(td)
+        if y is None or not math.isfinite(y):
+            continue
+        ax.plot([rec["param"]], [y], linestyle="none", marker=SEARCH_MARKER, markersize=11,
+                markerfacecolor="gold", markeredgecolor="k", zorder=6)
+        drawn.append(rec)
+    return drawn
+
+
+def _legend(ax, seen: set, families=(), searches=()) -> None:
     handles = [Line2D([], [], color="0.3", linestyle="-"),
                Line2D([], [], color="0.3", linestyle="--"),
                Line2D([], [], linestyle="none", marker=END_MARKER, markersize=6,
                       markerfacecolor="0.3", markeredgecolor="0.3")]
     labels = ["stable", "unstable", "end of a branch"]
+    for rec in searches:
+        handles.append(Line2D([], [], linestyle="none", marker=SEARCH_MARKER, markersize=10,
+                              markerfacecolor="gold", markeredgecolor="k"))
+        labels.append(_search_label(rec))
     for typ, (marker, _, text) in SPECIAL_MARKERS.items():
         if typ in seen:
             handles.append(Line2D([], [], linestyle="none", marker=marker, markersize=7,
@@ -130,6 +159,7 @@ def plot_diagram(diagram: Diagram, coordinate: str | None = None, ax=None,
     k = view.states.index(coordinate)
     fig, (a,) = _new_axes(1, ax, height=4.2)
     seen = _draw(a, diagram, lambda pt: float(pt.z0[k]))
+    found = _mark_searches(a, diagram, lambda td: td.get(coordinate))
     a.axhline(0.0, color="0.5", linewidth=0.8)
     a.set_ylabel(f"touchdown {view.state_label(coordinate)}")
     a.set_xlabel(view.param_label(diagram.param))
@@ -137,7 +167,7 @@ def plot_diagram(diagram: Diagram, coordinate: str | None = None, ax=None,
                 f"({len(diagram.branches)} branches)", fontsize=10)
     a.grid(True, alpha=0.3)
     a.margins(x=0.04, y=0.1)
-    _legend(a, seen, [(f, c) for f, c, _ in _halves(diagram)])
+    _legend(a, seen, [(f, c) for f, c, _ in _halves(diagram)], found)
     return fig
 
 
