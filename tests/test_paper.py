@@ -614,6 +614,12 @@ def test_figures_7_and_8_are_drawn_from_branches(short_diagram, params, tmp_path
     assert "k1 = 1000..1030" in text and "stable 1000..1030" in text
     assert "the dominant gait (family 1) reaches" not in text  # 1030 is not k2 = 2000
     assert "its touchdown state settles onto a period-3 orbit" in text
+    # the symmetric hop's search at k1 = k2 = 2000 is recorded (outside this short range)
+    (rec,) = d.searches
+    assert rec["name"] == "symmetric_hop" and rec["param"] == 2000.0
+    assert rec["status"] == "skipped" and "outside the range" in rec["message"]
+    assert "the symmetric hop at k1 = k2 = 2000: skipped: k1 = 2000 lies outside the range" \
+        in text
 
 
 def test_claim_iv_over_the_diagram_says_where_the_roll_rises(short_diagram, params):
