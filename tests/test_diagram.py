@@ -316,3 +316,38 @@ def test_a_file_that_is_no_diagram_is_refused_by_name(tmp_path, doc, needle):
     with pytest.raises(PersistenceError, match=needle) as info:
         load_diagram(path)
     assert str(path) in str(info.value)
+
+
+def test_an_error_in_one_half_stalls_that_half_and_the_collection_goes_on(monkeypatch):
+    """A numerical error inside one half (e.g. no guess for a finer mesh) keeps what was
+    computed as a stalled half; the other half and the file are still made."""
+    import edubot_opt.study.diagram as study_diagram
+    from edubot_opt.core.errors import ModelError
+
+    real = study_diagram.continue_gait
+
+    def flaky(sol, param, to, options, on_point):
+        if to < 0.3:
+            return real(sol, param, to=to, options=options, on_point=on_point)
+
+        def stop(branch):
+            on_point(branch)
+            if len(branch.points) >= 3:
+                raise ModelError("no guess\n for the finer mesh")
+
+        return real(sol, param, to=to, options=options, on_point=stop)
+
+    monkeypatch.setattr(study_diagram, "continue_gait", flaky)
+    m = bouncing_ball_model()
+
+    def stable(p):
+        return [solve_gait(m, p, period_one_orbit(p, 1), transcription=SYM)]
+
+    d = collect_diagram(m, BB, "A", 0.25, 0.39, [SeedProvider("p1", stable, values=(0.3,))],
+                        OPT)
+    (fam,) = d.branches
+    up, down = fam.halves["up"], fam.halves["down"]
+    assert up.status is BranchStatus.STALLED and len(up.points) == 3
+    assert up.message == "stopped by an error after 3 points: no guess for the finer mesh"
+    assert down.success and len(down.points) > 3
+    assert d.status is DiagramStatus.INCOMPLETE and "branch 1 stalled" in d.message

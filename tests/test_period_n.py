@@ -264,6 +264,25 @@ def test_a_period_two_orbit_continues(damped):
     assert br.points[0].z0 == pytest.approx(two.z0, abs=1e-12)
 
 
+def test_a_period_two_orbit_is_remeshed_over_its_whole_period(damped):
+    """Refining the mesh of a two-half-stride orbit guesses from a two-crossing simulation
+    (one crossing does not follow its word: the diagram used to stop with that error)."""
+    from edubot_opt.continuation.step import State, remesh
+
+    v = get_preset("edubot-paper").resolve()
+    two = solve_period_n(damped, v, [-0.12611691, 0.04979630, -0.09683128], 2)
+    assert two.success, two.message
+    st = State(two.solver, damped.parameter_names.index("k1"), 1000.0,
+               two.bvp.nlp_params(two.params, None), None)
+    fine = remesh(st, two)
+    assert fine is not None
+    _, new = fine
+    assert new.success and new.half_strides == 2
+    assert all(b == 2 * a for a, b in zip(two.bvp.layout.nodes, new.bvp.layout.nodes,
+                                          strict=True))
+    assert np.max(np.abs(new.z0 - two.z0)) < 1e-9
+
+
 @pytest.mark.slow
 def test_a_period_three_gait_continues(settled):
     """The period-3 orbit continues in k1 like any gait (about 2 min: the 46-segment NLP)."""

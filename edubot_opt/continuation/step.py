@@ -19,6 +19,7 @@ import numpy as np
 
 from edubot_opt.continuation.branch import BranchPoint, ContinuationOptions
 from edubot_opt.core import signals
+from edubot_opt.core.errors import ModelError
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver
 from edubot_opt.orbit.transcription import guess_from_simulation
 
@@ -162,12 +163,20 @@ def accurate(sol: GaitSolution, opt: ContinuationOptions) -> bool:
 
 
 def remesh(st: State, sol: GaitSolution):
-    """``(state, sol)`` re-solved with twice the shooting intervals; ``None`` at ``max_nodes``."""
+    """``(state, sol)`` re-solved with twice the shooting intervals.
+
+    ``None`` at ``max_nodes``, or when the simulation from the orbit does not
+    follow its schedule (no guess for the finer mesh).
+    """
     bvp = sol.bvp
     nodes = tuple(min(2 * k, bvp.options.max_nodes) for k in bvp.layout.nodes)
     if nodes == bvp.layout.nodes:
         return None
-    guess = guess_from_simulation(bvp.schedule, sol.simulate(1))
+    try:
+        # the whole orbit: a period-n schedule spans n section crossings
+        guess = guess_from_simulation(bvp.schedule, sol.simulate(max(1, sol.half_strides)))
+    except ModelError:
+        return None
     solver = GaitSolver(sol.system, bvp.schedule.events, bvp.options, bvp.energy,
                         st.solver.options, nodes=nodes)
     new = solver.solve(sol.params, solver.bvp.pack_guess(guess), energy=st.energy)

@@ -685,6 +685,15 @@ def _run_half(ctx: _Context, fam: DiagramBranch, direction: str, start: GaitSolu
     except _Stop as stop:
         br = holder["branch"]
         _end(br, stop)
+    except EdubotOptError as exc:
+        # a numerical corner of one half (no guess on a finer mesh, say) ends that half, not
+        # the whole collection: it is kept as stalled, with the error as its message
+        br = holder.get("branch") or old
+        if br is None or not br.points:
+            raise
+        br.status = BranchStatus.STALLED
+        br.message = f"stopped by an error after {len(br.points)} points: " + " ".join(
+            str(exc).split())
     except KeyboardInterrupt:
         br = holder.get("branch") or old
         if br is not None:
