@@ -17,7 +17,13 @@ parameters; nothing here is specific to a model). It
    found;
 4. switches to the period-two branch at every located period doubling
    (:func:`~edubot_opt.continuation.switch_period_doubling`) and treats the
-   result as a new seed.
+   result as a new seed;
+5. runs every :class:`PointSearch` (an orbit that exists at one value only,
+   such as EduBot's symmetric hop at ``k1 = k2``) and records its outcome with
+   the families it meets (:attr:`Diagram.searches`).
+
+:func:`settling_provider` is the generic provider of orbits a simulation
+settles onto, of any period up to :data:`SETTLE_MAX_PERIOD` half-strides.
 
 The result is a :class:`Diagram` of :class:`DiagramBranch` families, each with
 its two halves (plain :class:`~edubot_opt.continuation.Branch` objects, so
