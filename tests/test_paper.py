@@ -264,8 +264,8 @@ def test_claim_v_names_the_orbit_a_kick_settles_onto():
     claim = _claim_v(dataclasses.replace(res, perturbations={**res.perturbations,
                                                              1000.0: other_soft}))
     assert claim.verdict == "fails"
-    assert "kick 2: the dominant gait (period one, soft leg first) -> a period-2 orbit, soft " \
-        "leg first" in claim.evidence
+    assert "kick 2: the dominant gait (period one, soft leg first) -> a period-2 orbit (soft " \
+        "leg first)" in claim.evidence
     # a period-two orbit landing stiff first at 1500 is not the suppressed gait: no switch
     # between the paper's gaits, and the verdict says what the system switched to
     stiff = _kinded(["dominant", "other", "dominant"], ["soft", "stiff", "soft"])
@@ -276,7 +276,7 @@ def test_claim_v_names_the_orbit_a_kick_settles_onto():
     assert claim.verdict == "fails"
     head = claim.evidence.split("\n")[0]
     assert "switching at 1500: fails (kick 1: the dominant gait (period one, soft leg first) " \
-        "-> a period-2 orbit, stiff leg first" in head
+        "-> a period-2 orbit (stiff leg first)" in head
     # a switch between the two fixed points themselves holds
     both = _kinded(["dominant", "suppressed", "dominant"], ["soft", "stiff", "soft"])
     both.params["k1"] = 1500.0
@@ -698,9 +698,12 @@ def test_a_kicked_stretch_is_named_by_the_diagram_family_it_settles_onto(short_d
     run.segments[1] = dataclasses.replace(run.segments[1], period=1)
     found = stretch_family(run, 1, d)
     assert found is not None and found[0].id == fam.id and found[1] < 1e-12
+    assert found[2] in (a, b)
     name = orbit_name(run, 1, d)
-    assert name.startswith(f"a period-1 orbit on diagram family {fam.id} (1 half-stride(s), "
-                           f"word {' '.join(fam.words[0])}")
+    assert name.startswith(f"a period-1 orbit (on diagram family {fam.id} (1 half-stride(s), "
+                           f"word {' '.join(found[2].sequence)} at k1 = {found[2].param:.6g}")
+    assert orbit_name(run, 1, d, short=True) == f"a period-1 orbit (on diagram family {fam.id} " \
+        "(P1))"
     # far from every family: named by its period alone
     run.touchdown_chart = run.touchdown_chart + 0.5
     assert stretch_family(run, 1, d) is None and orbit_name(run, 1, d) == "a period-1 orbit"

@@ -1570,12 +1570,14 @@ def _stretch_rows(run: PerturbationResult, j: int) -> np.ndarray:
 
 
 def stretch_family(run: PerturbationResult, j: int, diagram, window: int = 6):
-    """The diagram family stretch ``j`` of ``run`` settled onto, with its distance, or ``None``.
+    """The diagram family stretch ``j`` of ``run`` settled onto, or ``None``.
 
     The last ``window`` touchdowns of the stretch (canonical chart) are compared
     with each family's touchdown at the run's ``k1`` (interpolated between the
     bracketing points; the interpolation's error bound, the change between
-    them, is added to :data:`STRETCH_FAMILY_TOL`).
+    them, is added to :data:`STRETCH_FAMILY_TOL`). Returns ``(family, distance,
+    point)``, ``point`` the family's point nearest to ``k1`` (its word is the
+    family's word there: a family may change words along the range).
     """
     if diagram is None:
         return None
@@ -1594,7 +1596,7 @@ def stretch_family(run: PerturbationResult, j: int, diagram, window: int = 6):
             d = float(np.min(np.max(np.abs(rows - q[None, :]), axis=1)))
             bound = float(np.max(np.abs(b.q0 - a.q0)))
             if d <= STRETCH_FAMILY_TOL + bound and (best is None or d < best[1]):
-                best = (fam, d)
+                best = (fam, d, a if abs(a.param - k1) <= abs(b.param - k1) else b)
     return best
 
 
@@ -1609,20 +1611,22 @@ def orbit_name(run: PerturbationResult, j: int, diagram=None, short: bool = Fals
     sgl = run.segments[j]
     if sgl.label == "none":
         return "no orbit (the run stopped)"
-    lands = f", {sgl.lands_first} leg first" if sgl.lands_first else ""
     found = stretch_family(run, j, diagram)
     on = ""
     if found is not None:
-        fam, d = found
-        words = fam.words
-        word = " ".join(words[0]) if words else "?"
-        on = (f" on diagram family {fam.id} (P{fam.period})" if short else
-              f" on diagram family {fam.id} ({fam.period} half-stride(s), word {word}; "
-              f"touchdowns {d:.2g} away)")
+        fam, d, near = found
+        on = (f"on diagram family {fam.id} (P{fam.period})" if short else
+              f"on diagram family {fam.id} ({fam.period} half-stride(s), word "
+              f"{' '.join(near.sequence)} at k1 = {near.param:.6g}; touchdowns {d:.2g} away)")
     if sgl.label in run.fixed_points:
-        return f"the {sgl.label} gait (period one{lands}{';' if on else ''}{on})"
-    what = f"a period-{sgl.period} orbit" if sgl.period else "no settled orbit"
-    return what + lands + on
+        what, facts = f"the {sgl.label} gait", ["period one"]
+    else:
+        what, facts = (f"a period-{sgl.period} orbit" if sgl.period else "no settled orbit"), []
+    if sgl.lands_first:
+        facts.append(f"{sgl.lands_first} leg first")
+    head = ", ".join(facts)
+    inner = "; ".join(x for x in (head, on) if x)
+    return f"{what} ({inner})" if inner else what
 
 
 def _run_text(k1: float, run: PerturbationResult, diagram=None) -> str:
