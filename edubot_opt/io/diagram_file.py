@@ -26,9 +26,10 @@ time period in s) plus ``half_strides``, the family's period in half-strides.
 ``jumps`` lists the located sequence changes across which the touchdown state
 jumps (the re-posed orbit is another one). ``ends`` says, for each half,
 where and why it ended, with the evidence (the end marker's record, the last
-located sequence change). ``searches`` records every search for an orbit at one value (the symmetric
-hop at ``k1 = k2``): found, with the orbit and the families it meets, or not,
-with what was tried and why none exists. ``halves`` are the complete branch documents of
+located sequence change). ``searches`` records every search for an orbit at
+one value (the symmetric hop at ``k1 = k2``): found, with the orbit and the
+families it meets, or not, with what was tried and why none exists.
+``halves`` are the complete branch documents of
 :func:`~edubot_opt.io.persistence.branch_document` (each with its own
 checksum), from which :func:`load_diagram` rebuilds the branches, so a
 diagram resumes like a branch.
