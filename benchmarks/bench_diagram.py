@@ -19,8 +19,9 @@ and what the diagram searched at one value (the symmetric hop at k1 = k2).
 Run: ``python benchmarks/bench_diagram.py [--quick] [--out FILE]`` (``--quick``:
 k1 in [1000, 1050], 1 sample, 10 settling returns; baseline on 3 values with 4
 start states: about a minute; ``--out``: also write our diagram file, every
-branch with its points, to FILE). The full run takes about 16 minutes on two
-shared cores (ours about 5, the baseline about 11).
+branch with its points, to FILE). The full run took 16 minutes on two shared
+cores at session start and 36 minutes under a load of about five (ours 297 s
+and 720 s, the baseline 659 s and 1431 s); the ratios stayed within 10 %.
 """
 
 from __future__ import annotations
