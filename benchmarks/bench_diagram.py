@@ -21,7 +21,8 @@ k1 in [1000, 1050], 1 sample, 10 settling returns; baseline on 3 values with 4
 start states: about a minute; ``--out``: also write our diagram file, every
 branch with its points, to FILE). The full run took 16 minutes on two shared
 cores at session start and 36 minutes under a load of about five (ours 297 s
-and 720 s, the baseline 659 s and 1431 s); the ratios stayed within 10 %.
+and 720 s, the baseline 659 s and 1431 s; time ratio 0.45 and 0.50, points per
+second 37.6 and 35.6 times the baseline's).
 """
 
 from __future__ import annotations
