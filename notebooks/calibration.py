@@ -400,8 +400,13 @@ if not QUICK:
     lines = [",".join(COLUMNS)] + [",".join(r) for r in scan_rows(band, table)]
     write_text_atomic(SCAN, "\n".join(lines) + "\n")
     print(f"wrote {SCAN} ({len(lines) - 1} rows)")
-    assert (best["B1"], best["gamma"]) == (PRESET["B1"], PRESET["gamma"]), \
-        "the rule picks another point: update problems/edubot_presets.py"
+    at_preset = [r for r in table if (r["B1"], r["gamma"]) == (PRESET["B1"], PRESET["gamma"])]
+    assert at_preset and held(at_preset[0]) == held(best), \
+        "the preset no longer holds the most claims: update problems/edubot_presets.py"
+    if (best["B1"], best["gamma"]) != (PRESET["B1"], PRESET["gamma"]):
+        # the preset was chosen when (v) was judged by the leg landing first; see the end
+        print("the window-depth tie-break now picks another point; edubot-paper is kept "
+              "(as many claims hold there)")
 with open(SCAN, newline="") as fh:
     stored = list(csv.DictReader(fh))
 mine = [r for r in stored if float(r["B1"]) == PRESET["B1"]
@@ -470,7 +475,9 @@ print(f"notebook time {time.perf_counter() - T0:.0f} s")
 #   gait falls monotonically from `k1 = 1000` to where that gait ends
 #   (`k1` = 1200-1700); at the other 20, deeper in the band, it rises again
 #   before the end ("undetermined": negative trend, not monotone).
-# * (v) is the fragile claim. With the paper's kick touchdowns (20 and 40)
+# * (v) is the fragile claim. Judged by the leg landing first (the reading
+#   the preset was chosen by; see the next points), with the paper's kick
+#   touchdowns (20 and 40)
 #   the kicks are rejected at `k1 = 1000` at only 10 of 42 points (at 32 the
 #   first kick switches the system to the suppressed gait) and switch gaits at
 #   `k1 = 1500` at 10; both happen at one point, `B1 = 8`, `gamma = 1.56`.
@@ -480,13 +487,23 @@ print(f"notebook time {time.perf_counter() - T0:.0f} s")
 #   The chosen preset is the only point where (v) holds in both phases, and
 #   at its six neighbours above (v) fails with the paper's kick touchdowns.
 # * At the preset, the `k1 = 1500` run has no dominant period-one gait to
-#   start from (the dominant gait ends near `k1` = 1300-1400): started from
-#   the `k1 = 1000` gait it settles on the suppressed gait, the first kick
-#   leaves it there and the second sends it to a period-two orbit landing
-#   soft leg first (the dominant kind).
+#   start from (the dominant gait ends at `k1 = 1153.41`): started from
+#   the `k1 = 1000` gait it settles on the stiff-leg-first period-one gait,
+#   the first kick leaves it there and the second sends it to a period-two
+#   orbit landing soft leg first.
+# * The verdicts above counted a stretch as the dominant gait whenever it
+#   landed soft leg first, so that period-two orbit counted as the dominant
+#   gait and (v) held at the preset. Judged by orbit (a stretch is the
+#   dominant or suppressed gait only on that period-one fixed point, as the
+#   claims table does now), (v) holds at none of the 42 points: the
+#   `claim_v` column of `data/calibration_scan.csv` is recomputed so (41
+#   fail, one is undetermined), and the claims (i)-(iv) reproduce.
 #
-# So `edubot-paper` (the `edubot` values with `B2 = 2 B1`, `gamma = 1.56`)
-# satisfies all five claims, but (v) sits on a knife edge: 0.02 in `gamma`
-# from the band's edges and alone among the scanned points. The model's
-# equations were not changed; a reader should take (v) as "possible in this
-# model", not as a robust property of it.
+# So no scanned point satisfies all five claims. `edubot-paper` (the `edubot`
+# values with `B2 = 2 B1`, `gamma = 1.56`) was chosen by the rule above when
+# (v) held there; with today's verdicts 22 points tie at four claims and the
+# window-depth tie-break would pick `B1 = 10`, `gamma = 1.68`. The preset is
+# kept, as one of those 22 (the full run asserts that it still holds the most
+# claims), so that every number published for it stays valid. The model's
+# equations were not changed; the paper's claim (v) is not reproduced by this
+# model anywhere in the band.

@@ -12,10 +12,14 @@ The paper gives only ``k1 = 1000``, ``k2 = 2000`` N/m; the starting preset ``edu
 The search (``data/calibration_scan.csv``): with ``B2 = 2 B1``, a stable dominant
 and a stable suppressed gait coexist at ``k1 = 1000`` only in a band of ``gamma``
 0.01-0.18 wide that drifts up with the damping (``B1 = 8``: 1.50-1.58). The full
-claims table was computed at 42 points of that band; all five claims hold at one
-of them, this one, chosen by the notebook's stated rule (most claims holding,
-then deepest inside the band). Claim (v) is the fragile one: it fails at the
-other 41 points.
+claims table was computed at 42 points of that band; this one was chosen by the
+notebook's stated rule (most claims holding, then deepest inside the band) when
+claim (v) was judged by the leg landing first, which counted a soft-leg-first
+period-two orbit as the dominant gait; all five claims held here and only here.
+Judged by orbit, as the claims table does now, (v) holds at none of the 42
+points and (i)-(iv) hold here and at 21 others; the preset is kept so that the
+numbers published for it stay valid (the notebook says which point the rule
+would pick today).
 
 The body values are no calibration lever: with ``J = M w^2 / 3`` the model is
 invariant under ``(M, w, l0) -> a (M, w, l0)``, ``B -> sqrt(a) B`` (times
@@ -61,9 +65,11 @@ _SOURCES = {
           "B1 / (2 sqrt(k1 M)) = 0.070)",
     "B2": "assumed: B2 = 2 B1, the front and back legs are two legs like the middle one (as "
           f"k2 = 2 k1); with B2 = B1 (edubot) the suppressed gait is unstable {_CAL}",
-    "gamma": "calibrated: the point of the scanned (B1, gamma) band (B2 = 2 B1) where a stable "
+    "gamma": "calibrated: a point of the scanned (B1, gamma) band (B2 = 2 B1) where a stable "
              "dominant and a stable suppressed gait coexist at k1 = 1000 and the paper's "
-             f"claims (i)-(v) hold; band at B1 = 8: 1.50-1.58 {_CAL}",
+             "claims (i)-(iv) hold in the quick run (claim (v) held only here when judged by "
+             "the leg landing first; judged by orbit it holds nowhere in the band); band at "
+             f"B1 = 8: 1.50-1.58 {_CAL}",
 }
 
 EDUBOT_PAPER = register_preset(
