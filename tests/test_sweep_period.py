@@ -69,3 +69,42 @@ def test_a_period_two_gait_is_swept(tmp_path, capsys):
 def test_period_usage_errors_are_one_line(capsys, argv, fragments):
     assert_usage_error(*run(capsys, "sweep", "--preset", "edubot-paper", "--grid",
                             "k1=1000,998", *argv), *fragments)
+
+
+# ------------------------------------------------------------- continue --period
+def test_a_period_two_gait_is_continued(tmp_path, capsys):
+    # continue --period 2 --init: the start orbit solved by solve_period_n, then the
+    # n-half-stride BVP continued; each point against the orbit solved from scratch there
+    from edubot_opt_problems.edubot import edubot_model
+
+    from edubot_opt.io.persistence import load_branch
+
+    out = tmp_path / "p2.json"
+    code, text, err = run(capsys, "continue", "--preset", "edubot-paper", "--period", "2",
+                          "--init", INIT, "--param", "k1", "--to", "998", "--max-points", "4",
+                          "--out", str(out), "--json")
+    assert code == 0, err
+    d = json.loads(text)
+    assert d["gait"] == "period-2"
+    assert [p["param"] for p in d["points"]][0] == 1000.0
+    assert d["points"][-1]["param"] == pytest.approx(998.0, abs=1e-9)
+    system = edubot_model("damped")
+    branch = load_branch(out)
+    last = branch.points[-1]
+    assert word_half_strides(system, last.sequence) == 2
+    ref = solve_period_n(system, get_preset("edubot-paper").resolve({"k1": 998.0}), Q2, 2)
+    assert ref.success, ref.message
+    # two solves of the same BVP to IPOPT's tolerance 1e-12 from different guesses
+    np.testing.assert_allclose(last.z0, ref.z0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(last.multipliers),
+                               np.sort_complex(ref.floquet().multipliers), atol=1e-8)
+
+
+@pytest.mark.parametrize("argv, fragments", [
+    (["--period", "2", "--init", INIT, "--gait", "dominant"], ["--gait belongs to"]),
+    (["--sequence", "TD1 TD2 MC2 MC1 LO1 LO2 TD2"], ["--sequence belongs to --period N"]),
+    (["--period", "2", "--init", INIT, "--resume", "--out", "x.json"], ["--resume continues"]),
+])
+def test_continue_period_usage_errors_are_one_line(capsys, argv, fragments):
+    assert_usage_error(*run(capsys, "continue", "--preset", "edubot-paper", "--param", "k1",
+                            *argv), *fragments)

@@ -33,7 +33,16 @@ from edubot_opt.cli.common import (
     print_json,
     units_json,
 )
-from edubot_opt.cli.fixed_point import UNITS, check_gait, gait_energy, solve_named_gait
+from edubot_opt.cli.fixed_point import (
+    UNITS,
+    add_period_options,
+    check_gait,
+    check_period_options,
+    gait_energy,
+    period_energy,
+    solve_named_gait,
+    solve_period_gait,
+)
 from edubot_opt.core import signals
 from edubot_opt.core.errors import (
     GaitNotFoundError,
@@ -152,6 +161,7 @@ def add_parser(sub) -> None:
         help="write STEM_bifurcation, STEM_spectral_radius and (EduBot) STEM_max_roll as PNG "
         "and PDF",
     )
+    add_period_options(cp, sequence=True)
     add_mkdir_option(cp)
     add_common_options(cp)
     cp.set_defaults(handler=cmd_continue)
@@ -192,6 +202,15 @@ def _start_gait(setup: ModelSetup, gait: str, energy: float | None):
     if not sol.success:
         return None, f"the {gait} gait was not found: {one_line(sol.message)}"
     return sol, "converged and admissible"
+
+
+def _start_period_orbit(setup: ModelSetup, args: argparse.Namespace, energy: float | None):
+    """Solve the period-n start orbit of ``--settle``/``--period``: ``(label, solution or
+    None, message)``."""
+    run = solve_period_gait(setup, args, energy, lambda text: None)
+    if run.sol is None or not run.sol.success:
+        return run.gait, None, f"the {run.gait} orbit was not found: {one_line(run.message)}"
+    return run.gait, run.sol, "converged and admissible"
 
 
 def _point_json(pt, state_names, chart_names) -> dict:
@@ -386,6 +405,8 @@ def _print_branch(setup: ModelSetup, branch, args, gait: str, elapsed: float) ->
     shown = _thin(branch)
     n = len(branch.points)
     per = "half-stride" if setup.system.require_section().symmetry is not None else "period"
+    if gait.startswith("period-"):  # a period-n orbit: the multipliers of its whole return
+        per = f"{gait.removeprefix('period-')}-half-stride map"
     print(f"points ({n}{'' if len(shown) == n else f', {len(shown)} shown'}; "
           f"{'touchdown' if setup.is_edubot else 'section'} state, spectral radius of the "
           f"{per} multipliers):")
@@ -423,11 +444,24 @@ def cmd_continue(args: argparse.Namespace) -> int:
     from edubot_opt.continuation import engine
 
     setup = model_from_args(args)
-    gait = check_gait(setup, args.gait)
+    periodic = args.settle or args.period is not None
     if args.energy is not None and setup.is_edubot and setup.system.info.get("variant") != \
             "conservative":
         raise ParameterError("--energy needs --model conservative")
-    energy = gait_energy(setup, gait, args.energy)
+    if periodic:
+        if args.resume:
+            raise OptionError("--resume continues the branch saved in --out from its last "
+                              "point; --settle and --period pose a new start: give one or the "
+                              "other")
+        check_period_options(setup, args)
+        gait = "period-n"  # named after the solve: settled / period-N
+        energy = period_energy(setup, args)
+    else:
+        if args.sequence is not None:
+            raise OptionError("--sequence belongs to --period N (a named gait is continued "
+                              "from its own word)")
+        gait = check_gait(setup, args.gait)
+        energy = gait_energy(setup, gait, args.energy)
     param = _continue_param(setup, args.param, energy)
     if args.to is not None and param != "energy":
         setup.system.parameter(param).validate(args.to)  # ParameterError: exit 2
@@ -463,7 +497,10 @@ def cmd_continue(args: argparse.Namespace) -> int:
         sol, why = True, f"resumed from {args.out} ({len(previous.points)} points)"
     else:
         with signals.converting():
-            sol, why = _start_gait(setup, gait, energy)
+            if periodic:
+                gait, sol, why = _start_period_orbit(setup, args, energy)
+            else:
+                sol, why = _start_gait(setup, gait, energy)
     if sol is None:
         start = {"found": False, "status": "start_not_found", "message": why}
         if args.json:

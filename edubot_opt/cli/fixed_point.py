@@ -104,6 +104,66 @@ def gait_energy(setup: ModelSetup, gait: str, energy: float | None) -> float | N
     return default if energy is None else energy
 
 
+def add_period_options(parser: argparse.ArgumentParser, sequence: bool = False) -> None:
+    """The ``--settle``/``--period`` group of options (``fixed-point``, ``continue``).
+
+    With ``sequence`` the group also holds ``--sequence`` (``fixed-point`` has its own,
+    shared with the named gaits).
+    """
+    per = parser.add_argument_group(
+        "period-n orbits",
+        "orbits that repeat after N half-strides (section crossings): closing with the mirror "
+        "S^N (S x_end = z0 for odd N, x_end = z0 for even N); their period is the whole "
+        "N-half-stride orbit and their multipliers those of the N-half-stride map")
+    per.add_argument(
+        "--settle", action="store_true",
+        help="simulate from --init, detect the period N of the orbit the simulation settles "
+        "onto (with or without the mirror) and solve the N-half-stride BVP over the observed "
+        "word",
+    )
+    per.add_argument(
+        "--period", type=positive_int, default=None, metavar="N",
+        help="pose the N-half-stride BVP from --init directly, over --sequence or the word "
+        "the simulation from --init follows",
+    )
+    per.add_argument(
+        "--init", type=_init_state, default=None, metavar="TH,HD,THD",
+        help="start of --settle and --period: EduBot roll angle (rad), vertical rate (m/s), "
+        "roll rate (rad/s) of a touchdown, as in 'simulate' (default: the static tilt th0, "
+        "hd = -0.59 m/s, thd = 0); other models the section chart coordinates",
+    )
+    per.add_argument(
+        "--touchdowns", type=positive_int, default=None, metavar="N",
+        help="--settle: half-strides simulated before the period is read off (default "
+        f"{SETTLE_TOUCHDOWNS})",
+    )
+    per.add_argument(
+        "--max-period", type=positive_int, default=None, metavar="N",
+        help=f"--settle: largest period tried, in half-strides (default {MAX_PERIOD})",
+    )
+    if sequence:
+        per.add_argument(
+            "--sequence", default=None, metavar="WORD",
+            help="--period: event word of the N half-strides, quoted (default: the word the "
+            "simulation from --init follows)",
+        )
+
+
+def period_energy(setup: ModelSetup, args: argparse.Namespace) -> float | None:
+    """The energy a period-n orbit is posed at: ``--energy``, else that of ``--init``.
+
+    None for a model whose gaits are isolated (no energy constraint).
+    """
+    names = gait_names(setup)
+    energy = gait_energy(setup, names[0], args.energy) if names else args.energy
+    if energy is not None and args.energy is None:
+        # a conservative orbit keeps the energy of its start, not the named gaits' default
+        _, x0 = _start(setup, args.init)
+        pre = setup.system.require_section().pre_mode
+        energy = float(setup.system.output(pre, "E")(x0, setup.p))
+    return energy
+
+
 def check_period_word(setup: ModelSetup, sequence: str, period: int, error=GaitError) -> None:
     """Raise ``error`` unless ``--sequence`` has ``--period`` half-strides and closes.
 
@@ -194,37 +254,7 @@ def add_parser(sub) -> None:
         "chart coordinates. The word is --sequence, else the one the simulation follows, "
         "else the gait's registered one",
     )
-    per = fp.add_argument_group(
-        "period-n orbits",
-        "orbits that repeat after N half-strides (section crossings): closing with the mirror "
-        "S^N (S x_end = z0 for odd N, x_end = z0 for even N); their period is the whole "
-        "N-half-stride orbit and their multipliers those of the N-half-stride map")
-    per.add_argument(
-        "--settle", action="store_true",
-        help="simulate from --init, detect the period N of the orbit the simulation settles "
-        "onto (with or without the mirror) and solve the N-half-stride BVP over the observed "
-        "word",
-    )
-    per.add_argument(
-        "--period", type=positive_int, default=None, metavar="N",
-        help="pose the N-half-stride BVP from --init directly, over --sequence or the word "
-        "the simulation from --init follows",
-    )
-    per.add_argument(
-        "--init", type=_init_state, default=None, metavar="TH,HD,THD",
-        help="start of --settle and --period: EduBot roll angle (rad), vertical rate (m/s), "
-        "roll rate (rad/s) of a touchdown, as in 'simulate' (default: the static tilt th0, "
-        "hd = -0.59 m/s, thd = 0); other models the section chart coordinates",
-    )
-    per.add_argument(
-        "--touchdowns", type=positive_int, default=None, metavar="N",
-        help="--settle: half-strides simulated before the period is read off (default "
-        f"{SETTLE_TOUCHDOWNS})",
-    )
-    per.add_argument(
-        "--max-period", type=positive_int, default=None, metavar="N",
-        help=f"--settle: largest period tried, in half-strides (default {MAX_PERIOD})",
-    )
+    add_period_options(fp)
     fp.add_argument(
         "--report", default=None, metavar="FILE.md",
         help="write the Markdown stability report to FILE.md (atomically; checked before "
@@ -327,13 +357,14 @@ def _solve(setup: ModelSetup, gait: str, energy, sequence, tell, seed=None,
     return _GaitRun(gait, sol, sol.message, conf)
 
 
-def _check_period_options(setup: ModelSetup, args: argparse.Namespace) -> None:
+def check_period_options(setup: ModelSetup, args: argparse.Namespace) -> None:
     """Usage errors of --settle / --period (one line, exit 2) before anything is solved."""
 
     if args.settle and args.period is not None:
         raise OptionError("--settle detects the period and --period N imposes it: give one of "
                           "them")
-    if args.gait is not None or args.seed is not None:
+    seed = getattr(args, "seed", None)  # continue has no --seed
+    if args.gait is not None or seed is not None:
         raise OptionError(f"{'--gait' if args.gait is not None else '--seed'} belongs to the "
                           "named-gait search; --settle and --period pose a period-n orbit from "
                           "--init instead: give one or the other")
@@ -506,15 +537,9 @@ def cmd_fixed_point(args: argparse.Namespace) -> int:
     edubot = setup.is_edubot
     periodic = args.settle or args.period is not None
     if periodic:
-        _check_period_options(setup, args)
-        names = gait_names(setup)
+        check_period_options(setup, args)
         gaits: tuple[str, ...] = ()
-        energy = gait_energy(setup, names[0], args.energy) if names else args.energy
-        if energy is not None and args.energy is None:
-            # a conservative orbit keeps the energy of its start, not the named gaits' default
-            _, x0 = _start(setup, args.init)
-            pre = setup.system.require_section().pre_mode
-            energy = float(setup.system.output(pre, "E")(x0, setup.p))
+        energy = period_energy(setup, args)
     else:
         for opt, given in (("--init", args.init is not None),
                            ("--touchdowns", args.touchdowns is not None),
