@@ -147,6 +147,7 @@ def test_period_and_sequence_reproduce_it_on_the_command_line(capsys, settled, d
     assert text.startswith("# Stability report: period-3 gait")
     assert "- half-strides: 3" in text and "(one return: 3 half-strides)" in text
     assert "Every touchdown of the orbit (3 half-strides" in text
+    assert "Found by:" not in text  # posed by --period, not read off a settling run
     assert d["success"] and d["gait"] == "period-3" and d["closing"] == "symmetry"
     assert d["half_strides"] == 3 and "settling" not in d
     assert d["sequence"] == list(sol.sequence)
@@ -309,12 +310,15 @@ def test_detection_reports_a_run_that_stops(damped):
     assert det.half_strides is None
 
 
-def test_cli_settle_reports_the_period_it_found(capsys):
+def test_cli_settle_reports_the_period_it_found(capsys, tmp_path):
     """The calibrated preset settles onto its period-one dominant gait."""
     code, out, err = run(capsys, "fixed-point", "--preset", "edubot-paper", "--settle",
-                         "--touchdowns", "60", "--json")
+                         "--touchdowns", "60", "--json", "--report", str(tmp_path / "s.md"))
     assert code == 0, err
     d = json.loads(out)
+    # the report says how the orbit was found: the settling run's own account
+    text = (tmp_path / "s.md").read_text()
+    assert f"Found by: settling from --init: {d['settling']['message']}" in text
     assert d["success"] and d["gait"] == "period-1" and d["half_strides"] == 1
     assert d["settling"]["status"] == "settled" and d["settling"]["half_strides"] == 1
     assert d["settling"]["touchdowns_simulated"] == 60

@@ -526,9 +526,12 @@ def _gait_report(setup: ModelSetup, run: _GaitRun, title: str) -> str:
 
     if run.sol is None:
         return _failure_report(setup, run, title)
+    origin = None
+    if run.detection is not None:  # --settle: the run the period was read off
+        origin = f"settling from --init: {run.detection.message}"
     return stability_report(run.sol, preset=setup.preset, overrides=setup.overrides,
                             confirm=run.confirmation if run.confirmation is not None else False,
-                            title=title)
+                            title=title, origin=origin)
 
 
 def cmd_fixed_point(args: argparse.Namespace) -> int:

@@ -460,6 +460,7 @@ def stability_report(
     overrides: Mapping[str, float] | None = None,
     confirm: bool | Confirmation = True,
     title: str | None = None,
+    origin: str | None = None,
 ) -> str:
     """Markdown stability report of a gait (or of the failure to find one).
 
@@ -478,6 +479,9 @@ def stability_report(
         :class:`Confirmation` computed already.
     title
         First heading (default: ``Stability report: <model>``).
+    origin
+        How the orbit was found (e.g. the settling run a period was read off),
+        printed under the heading.
 
     Returns
     -------
@@ -491,6 +495,8 @@ def stability_report(
         preset = infer_preset(sol.system, sol.params)
     name = sol.system.name
     lines = [f"# {title or f'Stability report: {name}'}", ""]
+    if origin:
+        lines += [f"Found by: {origin}", ""]
     if not sol.success:
         lines += ["**No gait:** the boundary-value problem did not give an admissible periodic "
                   "orbit, so there are no multipliers to report.", "",
