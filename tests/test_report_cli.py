@@ -225,8 +225,10 @@ def test_report_of_an_unstable_conservative_gait(conservative):
 def test_report_of_a_missing_gait_gives_the_evidence():
     # with k1 = 1500 the damped EduBot settles onto landings alternating between the
     # springs (a double bounce), not onto a period-one dominant gait
+    # (the seeds alone: the report does not depend on how far the search went, and the
+    # full search's evidence is tested in test_gait_search)
     system = edubot_model("damped")
-    sol = edubot_gait(system, EDUBOT.resolve({"k1": 1500.0}), "dominant")
+    sol = edubot_gait(system, EDUBOT.resolve({"k1": 1500.0}), "dominant", search=False)
     assert not sol.success
     assert "no dominant gait (first touchdown TD1, spring k1)" in sol.message
     assert "not a period-one dominant word TD1 ... TD2" in sol.message
@@ -304,9 +306,12 @@ def test_cli_conservative_reports_unstable(capsys):
 
 def test_cli_missing_gait_exits_3_with_the_evidence(capsys, tmp_path):
     path = tmp_path / "k1500.md"
+    # a tiny --time-limit: the seeds run, the search beyond them stops at once (the
+    # full search is tested in test_gait_search)
     code, out, err = run(capsys, "fixed-point", "--set", "k1=1500", "--json",
-                         "--report", str(path))
+                         "--report", str(path), "--time-limit", "0.001")
     assert code == EXIT_STOPPED
+    assert "the search's time limit" in json.loads(out)["message"]
     d = json.loads(out)
     assert JSON_KEYS <= set(d)
     assert d["success"] is False and d["multipliers"] == [] and d["stable"] is None
