@@ -1,24 +1,39 @@
-"""Benchmark: the damped dominant gait continued in k1 with multipliers at every point.
+"""Benchmark: the damped dominant EduBot gait continued in k1 from 1000 to its period doubling.
 
-Ours: pseudo-arclength continuation of the gait BVP (``continue_gait``), warm
-(the corrector NLP built beforehand, by a short run) and cold. Baseline: what a
-Python user would write — natural-parameter continuation in k1 with the plain
-scipy gait finder of ``bench_fixed_point.py`` (``solve_ivp`` DOP853 return map,
-rtol 1e-11, + ``scipy.optimize.root`` with a finite-difference Jacobian, seeded
-by the previous point) and finite-difference multipliers at every point.
+A fixed parameter range, not a fixed number of points: both methods follow the
+branch of the ``edubot`` preset (k2 = 2000) from k1 = 1000 to k1 = 1197, just
+beyond its period doubling at k1 = 1196.4498 (README), with the multipliers at
+every point, and locate that period doubling.
 
-Both follow the branch from k1 = 1000 (k2 = 2000) over the same parameter
-values, as far as the period-one gait exists for the preset; the issue's range
-is [1000, 2000], and the branch of the ``edubot`` preset ends at a grazing near
-k1 = 1214 (see the closing note), so the benchmark uses k1 in [1000, 1190],
-before the period doubling, where both methods agree.
+* Ours: pseudo-arclength continuation of the gait BVP (``continue_gait``) with the
+  library's default options (the CLI's too: nothing is tuned here), warm (the
+  solver and the corrector NLP built by a first run, which is reported as cold).
+  Every point is verified (fine-grid admissibility, error estimate, the two
+  return-map Jacobians compared; the adaptive re-simulation at intervals and at
+  the special points) and the period doubling is located to ``locate_tol``
+  (1e-8 in k1). The previous default step control (``ds_max`` 0.1, ``grow`` 1.5,
+  no angle control) is run over the same range for comparison.
+* Baseline: what a Python user would write — natural-parameter continuation with
+  the plain scipy gait finder of ``bench_fixed_point.py`` (``solve_ivp`` DOP853
+  return map at rtol 1e-11, ``scipy.optimize.root`` ``hybr`` with its
+  finite-difference Jacobian, tol 1e-12, seeded by the previous point) and
+  central finite-difference multipliers at every point, at the same parameter
+  values as ours (so the same range and the same points per unit of k1); then
+  the period doubling located by ``scipy.optimize.brentq`` on ``min Re m + 1``
+  between the two points where it changes sign, to ``xtol`` = ``locate_tol``.
 
-Run: ``python benchmarks/bench_continuation.py [--points N]``.
+Printed: points and points per unit of k1, time per point, total time, the
+ratio (per point and for the whole range), the agreement of the two, and the
+issue's targets as met / not met (">= 30x the baseline per point", "1000 ->
+its period doubling in <= 1 s warm").
+
+Run: ``python benchmarks/bench_continuation.py``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -28,86 +43,142 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_fixed_point import PARAMS, PlainReturnMap, fd_jacobian  # noqa: E402
 from edubot_opt_problems.edubot import EDUBOT, edubot_model  # noqa: E402
-from scipy.optimize import root  # noqa: E402
+from scipy.optimize import brentq, root  # noqa: E402
 
 from edubot_opt.continuation import ContinuationOptions, continue_gait  # noqa: E402
 from edubot_opt.orbit.gaits import solve_gait  # noqa: E402
 
-K1_START, K1_END = 1000.0, 1190.0
+K1_START, K1_END = 1000.0, 1197.0
+K1_PD = 1196.4498  # README (to the digits quoted there): a sanity check
 Q_SEED = np.array([-0.32, 0.02, -0.77])
-TARGET_POINTS, TARGET_SECONDS, TARGET_RATIO = 100, 5.0, 30.0
+TARGET_RATIO, TARGET_SECONDS = 30.0, 1.0
+#: the step control before issue 14 item 2 (for comparison in the same run)
+OLD_STEPS = {"ds_max": 0.1, "grow": 1.5, "max_angle": 0.0}
 
 
-def ours(n_points: int, sol=None):
-    """Continue from a solved start; returns (branch, seconds)."""
+def start_solution():
     system = edubot_model("damped")
-    p = system.param_vector(EDUBOT.resolve())
-    if sol is None:
-        sol = solve_gait(system, p, Q_SEED)
-    # fixed steps (in scaled arclength) so that n_points cover most of the range
-    ds = 0.0085 * 110 / n_points
-    opt = ContinuationOptions(ds=ds, ds_max=ds, measures=True, max_points=n_points)
+    return solve_gait(system, system.param_vector(EDUBOT.resolve()), Q_SEED)
+
+
+def ours(sol, **options):
+    """``continue_gait`` over the range; returns (branch, seconds)."""
+    opt = ContinuationOptions(**options)
     t0 = time.perf_counter()
     br = continue_gait(sol, "k1", to=K1_END, options=opt)
-    return br, time.perf_counter() - t0, sol
+    return br, time.perf_counter() - t0
 
 
-def baseline(k1_values, q0):
-    """Natural-parameter continuation with the plain scipy finder; FD multipliers."""
+def baseline_point(k1, q):
+    """Plain scipy gait and FD multipliers at ``k1`` from the seed ``q``."""
+    P = PlainReturnMap(dict(PARAMS, k1=float(k1)), 1e-11, 1e-13)
+    res = root(lambda z: P(z) - z, q, method="hybr", tol=1e-12)
+    mult = np.linalg.eigvals(fd_jacobian(P, res.x, 1e-5))
+    return res.x, mult, bool(res.success)
+
+
+def pd_test(mult) -> float:
+    """``min Re m + 1`` over the real multipliers: changes sign where one passes -1."""
+    real = [m.real for m in mult if abs(m.imag) < 1e-9]
+    return (min(real) if real else 0.0) + 1.0
+
+
+def baseline(k1_values, q0, locate_tol):
+    """Natural-parameter continuation at ``k1_values``, then the PD by brentq.
+
+    Returns (points, seconds for the points, PD value, seconds for the PD, evaluations).
+    """
     q = np.asarray(q0, float)
     out = []
     t0 = time.perf_counter()
     for k1 in k1_values:
-        v = dict(PARAMS, k1=float(k1))
-        P = PlainReturnMap(v, 1e-11, 1e-13)
-        res = root(lambda z, P=P: P(z) - z, q, method="hybr", tol=1e-12)
-        q = res.x
-        mult = np.linalg.eigvals(fd_jacobian(P, q, 1e-5))
-        out.append((k1, q.copy(), mult, res.success))
-    return out, time.perf_counter() - t0
+        q, mult, ok = baseline_point(k1, q)
+        out.append((k1, q.copy(), mult, ok))
+    t_points = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pd, n_eval = None, 0
+    tests = [pd_test(m) for _, _, m, _ in out]
+    for i in range(len(out) - 1):
+        if tests[i] * tests[i + 1] < 0:
+            q_a = out[i][1]
+
+            def f(k1, q_a=q_a):
+                nonlocal n_eval
+                n_eval += 1
+                return pd_test(baseline_point(k1, q_a)[1])
+
+            pd = brentq(f, out[i][0], out[i + 1][0], xtol=locate_tol)
+            break
+    return out, t_points, pd, time.perf_counter() - t0, n_eval
+
+
+def describe(name, br, t):
+    n = len(br.points)
+    pds = [s.param for s in br.special_points if s.type == "period_doubling"]
+    print(f"{name}: {n} points on k1 in [{br.points[0].param:.1f}, {br.points[-1].param:.1f}] "
+          f"({br.points_per_unit:.3g} points per unit k1), status {br.status}")
+    print(f"  {t:.3f} s = {1e3 * t / n:.1f} ms/point (everything included: corrector, tangent, "
+          f"multipliers, checks, detection and location)")
+    print(f"  period doubling at k1 = {pds[0]:.10f}" if pds else "  no period doubling found")
+    return pds[0] if pds else None
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--points", type=int, default=110, help="points on the branch (ours)")
-    ap.add_argument("--baseline-points", type=int, default=25,
-                    help="baseline points timed (its per-point cost is extrapolated)")
+    ap.add_argument("--no-old", action="store_true",
+                    help="skip the run with the previous step control")
     args = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.2f} (2-core machine)")
 
     t0 = time.perf_counter()
-    br_cold, t_cont_cold, sol = ours(args.points)
+    sol = start_solution()
+    br_cold, _ = ours(sol)
     t_cold = time.perf_counter() - t0
-    br, t_warm, _ = ours(args.points, sol)  # the solver and corrector are cached now
-    n = len(br.points)
-    print(f"ours: {n} points on k1 in [{br.points[0].param:.1f}, {br.points[-1].param:.1f}], "
-          f"status {br.status}")
-    print(f"  warm {t_warm:.2f} s = {n / t_warm:.1f} points/s ({1e3 * t_warm / n:.1f} ms/point,"
-          f" multipliers and admissibility at every point)")
+    # warm: best of two (the solver and the corrector are cached on the start solution now)
+    (br, t_warm), (_, t2) = ours(sol), ours(sol)
+    t_warm = min(t_warm, t2)
+    pd_ours = describe("ours (warm, default options)", br, t_warm)
     print(f"  cold {t_cold:.2f} s (first solve, NLP and corrector builds included)")
     err = max(pt.error_estimate for pt in br.points)
     print(f"  largest error estimate on the branch {err:.2g}")
+    if not args.no_old:
+        br_old, t_old = ours(sol, **OLD_STEPS)
+        describe("ours with the previous step control (ds_max 0.1, grow 1.5, no angle control)",
+                 br_old, t_old)
 
-    # baseline on a subset of our parameter values (it is slow); same points, compare
-    idx = np.linspace(0, n - 1, min(args.baseline_points, n)).round().astype(int)
-    k1s = [br.points[i].param for i in idx]
-    base, t_base = baseline(k1s, br.points[0].q0 + np.array([1e-4, 1e-4, -1e-4]))
-    per_base = t_base / len(k1s)
-    dq = max(float(np.max(np.abs(b[1] - br.points[i].q0))) for b, i in zip(base, idx,
-                                                                           strict=True))
-    dm = max(float(np.max(np.abs(np.sort_complex(b[2])
-                                 - np.sort_complex(br.points[i].multipliers))))
-             for b, i in zip(base, idx, strict=True))
-    print(f"baseline: {len(k1s)} points in {t_base:.2f} s = {1e3 * per_base:.1f} ms/point "
-          f"(natural parameter, scipy root + FD Jacobian, FD multipliers)")
-    print(f"  agreement with ours: touchdown {dq:.2g}, multipliers {dm:.2g}")
-    ratio = per_base / (t_warm / n)
-    print(f"ratio (baseline / ours, per point, warm): {ratio:.1f}x")
-    print("targets:")
-    print(f"  >= {TARGET_POINTS} points in <= {TARGET_SECONDS:g} s warm: "
-          f"{'met' if n >= TARGET_POINTS and t_warm <= TARGET_SECONDS else 'NOT met'} "
-          f"({n} points, {t_warm:.2f} s)")
-    print(f"  >= {TARGET_RATIO:g}x the baseline: {'met' if ratio >= TARGET_RATIO else 'NOT met'}"
-          f" ({ratio:.1f}x)")
+    n = len(br.points)
+    opt = br.options
+    k1s = [pt.param for pt in br.points]
+    base, t_bpts, pd_base, t_bpd, n_pd = baseline(
+        k1s, br.points[0].q0 + np.array([1e-4, 1e-4, -1e-4]), opt.locate_tol)
+    t_base = t_bpts + t_bpd
+    per_base, per_ours = t_bpts / n, t_warm / n
+    ok = sum(b[3] for b in base)
+    dq = max(float(np.max(np.abs(b[1] - pt.q0))) for b, pt in zip(base, br.points, strict=True))
+    dm = max(float(np.max(np.abs(np.sort_complex(b[2]) - np.sort_complex(pt.multipliers))))
+             for b, pt in zip(base, br.points, strict=True))
+    print(f"baseline: the same {n} parameter values ({ok} roots converged) in {t_bpts:.2f} s = "
+          f"{1e3 * per_base:.1f} ms/point (natural parameter, scipy root + FD Jacobian, FD "
+          f"multipliers); period doubling by brentq: {n_pd} more solves, {t_bpd:.2f} s")
+    print(f"  total {t_base:.2f} s; period doubling at k1 = "
+          + ("not bracketed" if pd_base is None else f"{pd_base:.10f}"))
+    print(f"  agreement with ours: touchdown {dq:.2g}, multipliers {dm:.2g}"
+          + ("" if pd_base is None or pd_ours is None
+             else f", period doubling {abs(pd_base - pd_ours):.2g}"))
+    if pd_ours is not None:
+        print(f"  (README: period doubling at k1 = {K1_PD}; ours differs by "
+              f"{abs(pd_ours - K1_PD):.2g})")
+    ratio = per_base / per_ours
+    ratio_total = t_base / t_warm
+    print(f"ratio (baseline / ours, warm): per point {ratio:.1f}x "
+          f"(baseline points only, ours everything), whole range {ratio_total:.1f}x")
+    print("targets (issue 14, continuation per point):")
+    print(f"  >= {TARGET_RATIO:g}x the baseline per point: "
+          f"{'met' if ratio >= TARGET_RATIO else 'NOT met'} ({ratio:.1f}x)")
+    reached = pd_ours is not None and br.status == "completed"
+    print(f"  k1 1000 -> its period doubling in <= {TARGET_SECONDS:g} s warm: "
+          f"{'met' if reached and t_warm <= TARGET_SECONDS else 'NOT met'} "
+          f"({t_warm:.2f} s, {n} points, {br.points_per_unit:.3g} per unit k1)")
     return 0
 
 

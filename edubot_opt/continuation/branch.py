@@ -59,8 +59,24 @@ class ContinuationOptions:
     ds, ds_min, ds_max
         Initial, smallest and largest step in scaled arclength (``mu`` is scaled
         by ``scale``, or by ``|mu0|`` when ``scale`` is 0).
+    dmu_max
+        Largest change of the scaled parameter in one step (0.1: a tenth of
+        ``|mu0|``): on a branch along which the orbit hardly changes the
+        arclength is nearly all parameter, and this bounds how coarse the
+        branch gets there.
     grow, shrink
-        Step factors after an easy step (``<= easy_iterations`` IPOPT iterations) / a failure.
+        Largest step factor after an easy step (``<= easy_iterations`` IPOPT
+        iterations) / the factor after a failure.
+    max_angle
+        Step control of the arclength method, in radians: the angle between the
+        tangents at consecutive points measures how far the branch turns over a
+        step (``angle ~ curvature x ds``, and the tangent predictor's distance
+        from the corrected point ``~ ds x angle / 2``). After each accepted
+        step ``ds`` is scaled by ``0.9 max_angle / angle`` (at most ``grow``,
+        and no growth after a hard step), so smooth stretches are covered in
+        long steps and turns in short ones; a step that turns by more than
+        ``2 max_angle`` is rejected and retried shorter. 0 switches the angle
+        control off (steps then grow by ``grow`` after every easy step).
     max_points
         Largest number of branch points, the start point included (1: the start alone).
     locate_tol
@@ -89,9 +105,11 @@ class ContinuationOptions:
     method: str = "arclength"
     ds: float = 0.02
     ds_min: float = 1e-7
-    ds_max: float = 0.1
-    grow: float = 1.5
+    ds_max: float = 1.0
+    dmu_max: float = 0.1
+    grow: float = 2.0
     shrink: float = 0.5
+    max_angle: float = 0.1
     easy_iterations: int = 4
     max_points: int = 400
     locate_tol: float = 1e-8
@@ -110,8 +128,10 @@ class ContinuationOptions:
         check_range(o, "ds_min", self.ds_min, 0.0, lower_strict=True)
         check_range(o, "ds_max", self.ds_max, self.ds_min)
         check_range(o, "ds", self.ds, self.ds_min, self.ds_max)
+        check_range(o, "dmu_max", self.dmu_max, 0.0, lower_strict=True)
         check_range(o, "grow", self.grow, 1.0)
         check_range(o, "shrink", self.shrink, 0.0, 1.0, lower_strict=True, upper_strict=True)
+        check_range(o, "max_angle", self.max_angle, 0.0, 0.5)
         check_range(o, "easy_iterations", self.easy_iterations, 0, integer=True)
         check_range(o, "max_points", self.max_points, 1, 10**6, integer=True)
         check_range(o, "locate_tol", self.locate_tol, 0.0, lower_strict=True)
@@ -231,6 +251,23 @@ class Branch:
     @property
     def values(self) -> np.ndarray:
         return np.array([p.param for p in self.points])
+
+    @property
+    def param_travel(self) -> float:
+        """Distance travelled in the parameter: ``sum |mu_{i+1} - mu_i|`` over the points
+        (the span for a monotone branch; a fold's way back counts too)."""
+        v = self.values
+        return float(np.sum(np.abs(np.diff(v)))) if len(v) > 1 else 0.0
+
+    @property
+    def points_per_unit(self) -> float:
+        """Steps per unit of the parameter: ``(len(points) - 1) / param_travel``.
+
+        How densely the step control placed the points (nan with fewer than two
+        points or no parameter change).
+        """
+        travel = self.param_travel
+        return (len(self.points) - 1) / travel if travel > 0 else float("nan")
 
     def to_dict(self) -> dict:
         return {

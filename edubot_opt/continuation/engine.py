@@ -21,6 +21,7 @@ them for callers of ``edubot_opt.continuation.engine``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -209,16 +210,35 @@ class _Run:
         self.pt = newp
 
     def advance(self, sol: GaitSolution, w_new, mu_new: float, stats) -> None:
-        """Accept a successful step unless it turns sharply; grow the step if it was easy."""
+        """Accept a successful step unless it turns sharply; adapt the next step.
+
+        The angle between the tangents at the two points is the turn of the branch
+        over the step (``ContinuationOptions.max_angle``): the next step is scaled by
+        ``0.9 max_angle / angle``, at most by ``grow`` and only after an easy step;
+        a step turning by more than ``2 max_angle`` (or by 60 degrees without angle
+        control: a jump between branches?) is rejected and redone shorter.
+        """
         opt = self.opt
         t_new = self.st.corr.tangent(w_new, mu_new, self.st.base_P, self.t)
-        if t_new @ self.t < 0.5 and self.ds > opt.ds_min:  # a jump between branches?
-            self.ds = max(self.ds * opt.shrink, opt.ds_min)
+        cos = float(np.clip(t_new @ self.t, -1.0, 1.0))
+        angle = math.acos(cos)
+        too_far = cos < 0.5 or (opt.method == "arclength" and opt.max_angle > 0
+                                and angle > 2 * opt.max_angle)
+        if too_far and self.ds > opt.ds_min:
+            factor = opt.shrink
+            if opt.method == "arclength" and opt.max_angle > 0:
+                factor = min(factor, 0.9 * opt.max_angle / angle)
+            self.ds = max(self.ds * factor, opt.ds_min)
             return
         self.accept(sol, mu_new * self.scale, t_new)
         self.w, self.mu_s, self.t = w_new, mu_new, t_new
-        if int(stats.get("iter_count", 99)) <= opt.easy_iterations:
-            self.ds = min(self.ds * opt.grow, opt.ds_max)
+        factor = opt.grow if int(stats.get("iter_count", 99)) <= opt.easy_iterations else 1.0
+        if opt.method == "arclength" and opt.max_angle > 0:
+            factor = min(factor, 0.9 * opt.max_angle / max(angle, 1e-12))
+        ds = self.ds * factor
+        if opt.method == "arclength" and t_new[-1] != 0:
+            ds = min(ds, opt.dmu_max / abs(t_new[-1]))
+        self.ds = min(max(ds, opt.ds_min), opt.ds_max)
 
     def _remesh_current(self) -> bool:
         """Re-solve the current point on a twice finer mesh; False at ``max_nodes``."""
