@@ -16,6 +16,7 @@ parameter to ``locate_tol``.
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -38,6 +39,7 @@ from edubot_opt_problems.rimless_wheel import (
 
 from edubot_opt.continuation import ContinuationOptions, continue_gait
 from edubot_opt.continuation.detection import unstable_count
+from edubot_opt.core.errors import OptionError
 from edubot_opt.orbit.gaits import solve_gait
 from edubot_opt.orbit.transcription import TranscriptionOptions
 from edubot_opt.sim.returnmap import ReturnMap
@@ -241,6 +243,43 @@ def test_ball_period_doubling_is_located_at_the_closed_form(ball):
     assert a.stable and -1 < min(m.real for m in a.multipliers)
     assert unstable_count(b.multipliers) == 1
     assert b.multipliers[0].imag == 0 and b.multipliers[0].real < -1
+
+
+def test_ball_steps_follow_the_angle_control(ball):
+    p, br = ball
+    opt = br.options
+    # an accepted step turns the tangent by at most 2 max_angle (a step that turns more is
+    # redone shorter); the tangents are unit vectors, so acos of their dot product
+    for a, b in zip(br.points, br.points[1:], strict=False):
+        angle = math.acos(min(1.0, float(a.tangent @ b.tangent)))
+        assert angle <= 2 * opt.max_angle * (1 + 1e-12)
+    travel = float(np.sum(np.abs(np.diff(br.values))))
+    assert br.param_travel == pytest.approx(travel, rel=1e-15)
+    assert br.points_per_unit == pytest.approx((len(br.points) - 1) / travel, rel=1e-15)
+    # a stricter angle places more points per unit of A; the special points do not depend
+    # on the steps: both runs locate them to locate_tol of the closed forms
+    fine = continue_gait(br.points[0].solution, "A", to=0.2,
+                         options=replace(opt, max_angle=opt.max_angle / 4, max_points=150))
+
+    def density(run):
+        """Steps per unit of A from the start to the first point beyond the PD."""
+        i = next(i for i, pt in enumerate(run.points)
+                 if pt.q0[0] > 0 and pt.param > pd_amplitude(p))
+        return i / float(np.sum(np.abs(np.diff(run.values[: i + 1]))))
+
+    for run in (br, fine):
+        for kind, ref in (("fold", fold_amplitude(p)), ("period_doubling", pd_amplitude(p))):
+            found = [s.param for s in run.special_points if s.type == kind]
+            assert len(found) == 1 and abs(found[0] - ref) <= LOCATE_TOL
+    # the turn per step ~ curvature x ds: a quarter of the angle, about four times the points
+    assert density(fine) > 2 * density(br)
+
+
+@pytest.mark.parametrize("field, value", [("max_angle", -0.1), ("max_angle", 0.6),
+                                          ("dmu_max", 0.0)])
+def test_step_control_options_are_validated(field, value):
+    with pytest.raises(OptionError, match=rf"ContinuationOptions\.{field} = .* must be"):
+        ContinuationOptions(**{field: value})
 
 
 def test_ball_natural_parameter_steps_give_the_arclength_points(ball):

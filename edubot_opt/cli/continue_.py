@@ -129,7 +129,8 @@ def add_parser(sub) -> None:
     )
     cp.add_argument(
         "--ds-max", type=positive_float, default=None, metavar="DS",
-        help="largest arclength step (default 0.1)",
+        help="largest arclength step (default 1; the steps also adapt to how fast the "
+        "branch turns and change the parameter by at most a tenth of its start value)",
     )
     cp.add_argument(
         "--max-points", type=positive_int, default=400, metavar="N",
@@ -251,6 +252,8 @@ def _branch_json(setup: ModelSetup, branch, args, gait: str, param: str, start: 
              "info": dict(s.info)}
             for s in branch.special_points
         ],
+        # how densely the step control placed the points: steps per unit of the parameter
+        "points_per_unit": None if branch is None else branch.points_per_unit,
         "success": branch is not None and branch.status in _BRANCH_OK,
         "status": start["status"] if branch is None else branch.status,
         "message": start["message"] if branch is None else branch.message,
@@ -261,6 +264,7 @@ def _branch_json(setup: ModelSetup, branch, args, gait: str, param: str, start: 
 def _units(setup: ModelSetup, param: str) -> dict:
     param_unit = ("J" if param == "energy" else setup.system.parameter(param).unit)
     return units_json(setup.system, {**UNITS, "param": param_unit, "elapsed": "s",
+                                     "points_per_unit": f"1/{param_unit}" if param_unit else "1",
                                      "max_abs_th": "rad"})
 
 
@@ -436,7 +440,11 @@ def _print_branch(setup: ModelSetup, branch, args, gait: str, elapsed: float) ->
                   f"{where} {_special_detail(sp)}".rstrip())
     else:
         print("special points: none")
-    print(f"status  {branch.status}: {branch.message} ({elapsed:.1f} s)")
+    density = ""
+    if len(branch.points) > 1 and branch.param_travel > 0:
+        density = (f"; {n - 1} steps over {branch.param_travel:.6g} in {pname}, "
+                   f"{branch.points_per_unit:.3g} points per unit")
+    print(f"status  {branch.status}: {branch.message} ({elapsed:.1f} s{density})")
 
 
 def cmd_continue(args: argparse.Namespace) -> int:
