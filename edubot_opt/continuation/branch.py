@@ -107,7 +107,7 @@ class ContinuationOptions:
     ds_min: float = 1e-7
     ds_max: float = 1.0
     dmu_max: float = 0.1
-    grow: float = 2.0
+    grow: float = 1.5
     shrink: float = 0.5
     max_angle: float = 0.1
     easy_iterations: int = 4

@@ -21,11 +21,14 @@ __all__ = ["secant_locate", "detect"]
 
 
 def secant_locate(f: Callable[[float], tuple[float, object]], a: float, fa: float, b: float,
-                  fb: float, mu_of: Callable[[object], float], tol: float, maxit: int = 60):
+                  fb: float, mu_of: Callable[[object], float], tol: float, maxit: int = 60,
+                  s_tol: float = math.inf):
     """Illinois false position on ``s`` in ``[a, b]`` for a sign change of ``f``.
 
     ``f(s)`` returns ``(value, payload)``; stops when the parameter values of the
-    bracket ends differ by less than ``tol``. Returns the payload nearest the root.
+    bracket ends differ by less than ``tol`` and the ends by at most ``s_tol`` in
+    ``s`` (at a fold the parameter is quadratic in ``s``: ends far apart in ``s``
+    have close parameter values). Returns the payload nearest the root.
     """
     pa = pb = None
     side = 0
@@ -52,7 +55,7 @@ def secant_locate(f: Callable[[float], tuple[float, object]], a: float, fa: floa
             side = -1
         if fs == 0.0:
             return ps
-        if pa is not None and abs(mu_of(pa) - mu_of(pb)) < tol:
+        if pa is not None and abs(mu_of(pa) - mu_of(pb)) < tol and abs(a - b) <= s_tol:
             return pb
     return best
 
@@ -96,7 +99,9 @@ def detect(branch: Branch, st: State, a: BranchPoint, b: BranchPoint,
         else:
             fa, fb = fn(a.solution), fn(b.solution)
         # the arclength from a to b along ta is approximately s_total
-        found = secant_locate(f, 0.0, fa, s_total, fb, lambda pl: pl[1], opt.locate_tol)
+        # a fold also to locate_tol in the scaled arclength (the orbit moves linearly in s)
+        found = secant_locate(f, 0.0, fa, s_total, fb, lambda pl: pl[1], opt.locate_tol,
+                              s_tol=opt.locate_tol / scale if fn is None else math.inf)
         if found is None:
             continue
         sol, mu_val = found
