@@ -61,9 +61,9 @@ class ContinuationOptions:
         by ``scale``, or by ``|mu0|`` when ``scale`` is 0).
     dmu_max
         Largest change of the scaled parameter in one step (0.1: a tenth of
-        ``|mu0|``): on a branch along which the orbit hardly changes the
-        arclength is nearly all parameter, and this bounds how coarse the
-        branch gets there.
+        ``|mu0|``; both methods): on a branch along which the orbit hardly
+        changes the arclength is nearly all parameter, and this bounds how
+        coarse the branch gets there.
     grow, shrink
         Largest step factor after an easy step (``<= easy_iterations`` IPOPT
         iterations) / the factor after a failure.

@@ -3,8 +3,10 @@
 :func:`continue_gait` follows a solved :class:`~edubot_opt.orbit.solve.GaitSolution`
 in one named parameter ``mu``. Each step is a predictor along the tangent, the
 arclength corrector (:mod:`edubot_opt.continuation.step`), step control
-(shrink on failure, grow on easy convergence, refine the mesh when the orbit
-is no longer resolved) and event handling: between accepted points the test
+(the next step from the angle between consecutive tangents, at most
+``grow`` times longer after an easy step, the parameter change bounded by
+``dmu_max``; shrink on failure, refine the mesh when the orbit is no longer
+resolved) and event handling: between accepted points the test
 functions are monitored and sign changes located
 (:mod:`edubot_opt.continuation.locate`); when a step fails because the
 schedule stops being admissible, the BVP is re-posed in the new sequence
@@ -117,6 +119,7 @@ class _Run:
         self.direction = 1.0 if to is None or to >= mu0 else -1.0
         self._start_tangent(solution, mu0, bvp.layout.size)
         self.ds = opt.ds
+        self.step_taken = opt.ds  # the arclength of the last predictor step
         self.n_changes = sum(1 for s in self.branch.special_points
                              if s.type == "sequence_change" and s.info.get("continued"))
         self.remeshed_at: float | None = None  # parameter value of the last refinement
@@ -179,17 +182,20 @@ class _Run:
         st, opt, to, scale = self.st, self.opt, self.to, self.scale
         if opt.method == "natural":
             mu_cur = self.pt.param
-            dmu = self.direction * self.ds * scale
+            dmu = self.direction * min(self.ds, opt.dmu_max) * scale
             if to is not None and (mu_cur + dmu - to) * self.direction > 0:
                 dmu = to - mu_cur
             return natural(st, self.w, (mu_cur + dmu) / scale)
         w, mu_s, t = self.w, self.mu_s, self.t
         step = self.ds
+        if t[-1] != 0:  # the parameter moves by at most dmu_max (scaled)
+            step = min(step, opt.dmu_max / abs(t[-1]))
         clipped = False
         if to is not None and t[-1] != 0:
             s_to = (to / scale - mu_s) / t[-1]
             if 0 < s_to < step:
                 step, clipped = s_to, True
+        self.step_taken = step
         w_pred, mu_pred = w + step * t[:-1], mu_s + step * t[-1]
         if clipped:  # last step: pin the parameter on the target
             t_arc = np.append(np.zeros(len(w)), 1.0)
@@ -225,10 +231,11 @@ class _Run:
         too_far = cos < 0.5 or (opt.method == "arclength" and opt.max_angle > 0
                                 and angle > 2 * opt.max_angle)
         if too_far and self.ds > opt.ds_min:
-            factor = opt.shrink
+            ds, factor = self.ds, opt.shrink
             if opt.method == "arclength" and opt.max_angle > 0:
-                factor = min(factor, 0.9 * opt.max_angle / angle)
-            self.ds = max(self.ds * factor, opt.ds_min)
+                # from the step taken (dmu_max or the target may have shortened it)
+                ds, factor = min(ds, self.step_taken), min(factor, 0.9 * opt.max_angle / angle)
+            self.ds = max(ds * factor, opt.ds_min)
             return
         self.accept(sol, mu_new * self.scale, t_new)
         self.w, self.mu_s, self.t = w_new, mu_new, t_new
@@ -236,7 +243,9 @@ class _Run:
         if opt.method == "arclength" and opt.max_angle > 0:
             factor = min(factor, 0.9 * opt.max_angle / max(angle, 1e-12))
         ds = self.ds * factor
-        if opt.method == "arclength" and t_new[-1] != 0:
+        if opt.method == "natural":  # no step beyond the one dmu_max allows
+            ds = min(ds, opt.dmu_max)
+        elif t_new[-1] != 0:
             ds = min(ds, opt.dmu_max / abs(t_new[-1]))
         self.ds = min(max(ds, opt.ds_min), opt.ds_max)
 
