@@ -91,6 +91,8 @@ __all__ = [
     "impact_jacobian",
     "period_one_jacobian",
     "period_one_multipliers",
+    "graze_amplitude",
+    "pd_graze_restitution",
     "BOUNCING_BALL",
     "MODE",
 ]
@@ -99,33 +101,46 @@ MODE = "flight"
 
 
 @functools.cache
-def bouncing_ball_model() -> HybridSystem:
+def bouncing_ball_model(ceiling: bool = False) -> HybridSystem:
     """Build the ball on a vibrating table.
+
+    Parameters
+    ----------
+    ceiling
+        Add a fixed ceiling at height ``H`` (parameter, default 2 m): a second
+        self-transition ``ceiling`` (guard ``y - H`` crossing upwards, reset
+        ``v -> -e v``). The period-one orbit's apex is ``A sin(phi*) + g T^2 / 8``
+        (:func:`graze_amplitude`): below ``H`` the ceiling is never touched, and
+        where the apex reaches ``H`` the orbit grazes it (a sequence boundary).
 
     Returns
     -------
     HybridSystem
         States ``y, v, phi``; parameters ``g > 0``, ``A >= 0``, ``omega > 0``,
-        ``e`` in ``(0, 1)``; one mode ``'flight'`` with the self-transition
-        ``impact`` (the section, chart ``(phi, v)`` before the impact) and the
-        symmetry ``phi -> phi - 2 pi``.
+        ``e`` in ``(0, 1)`` (and ``H``); one mode ``'flight'`` with the
+        self-transition ``impact`` (the section, chart ``(phi, v)`` before the
+        impact) and the symmetry ``phi -> phi - 2 pi``.
     """
+    params = [
+        Parameter("g", 9.81, "m/s^2", lower=0.0, lower_strict=True, description="gravity"),
+        Parameter("A", 0.3, "m", lower=0.0, description="table amplitude"),
+        Parameter("omega", 2 * math.pi, "rad/s", lower=0.0, lower_strict=True,
+                  description="table angular frequency"),
+        Parameter("e", 0.5, "", lower=0.0, upper=1.0, lower_strict=True, upper_strict=True,
+                  description="coefficient of restitution"),
+    ]
+    if ceiling:
+        params.append(Parameter("H", 2.0, "m", description="ceiling height"))
     sysm = HybridSystem(
-        "bouncing-ball",
+        "bouncing-ball-ceiling" if ceiling else "bouncing-ball",
         [
             StateVar("y", "m", "ball height"),
             StateVar("v", "m/s", "ball velocity"),
             StateVar("phi", "rad", "table phase (table height A sin phi)"),
         ],
-        [
-            Parameter("g", 9.81, "m/s^2", lower=0.0, lower_strict=True, description="gravity"),
-            Parameter("A", 0.3, "m", lower=0.0, description="table amplitude"),
-            Parameter("omega", 2 * math.pi, "rad/s", lower=0.0, lower_strict=True,
-                      description="table angular frequency"),
-            Parameter("e", 0.5, "", lower=0.0, upper=1.0, lower_strict=True, upper_strict=True,
-                      description="coefficient of restitution"),
-        ],
-        description="ball bouncing on a sinusoidally vibrating table (restitution impacts)",
+        params,
+        description="ball bouncing on a sinusoidally vibrating table (restitution impacts)"
+                    + (", under a ceiling" if ceiling else ""),
     )
     y, v, phi = (sysm.sym(n) for n in ("y", "v", "phi"))
     g, A, omega, e = (sysm.sym(n) for n in ("g", "A", "omega", "e"))
@@ -139,6 +154,9 @@ def bouncing_ball_model() -> HybridSystem:
         reset=ca.vertcat(y, -e * v + (1 + e) * A * omega * ca.cos(phi), phi),
         info={"kind": "impact"},
     )
+    if ceiling:
+        sysm.add_transition("ceiling", MODE, MODE, y - sysm.sym("H"), +1,
+                            reset=ca.vertcat(y, -e * v, phi), info={"kind": "impact"})
     sysm.set_section(
         [(MODE, "impact")],
         pre_mode=MODE,
@@ -147,13 +165,14 @@ def bouncing_ball_model() -> HybridSystem:
         lift=lambda q: ca.vertcat(A * ca.sin(q[0]), q[1], q[0]),
         symmetry=Symmetry(ca.vertcat(y, v, phi - 2 * math.pi), {MODE: MODE}),
     )
-    sysm.info.update({"family": "bouncing_ball"})
+    sysm.info.update({"family": "bouncing_ball", **({"ceiling": True} if ceiling else {})})
     return sysm
 
 
 def _values(params: Mapping[str, float]) -> tuple[float, float, float, float]:
     m = bouncing_ball_model()
-    v = m.param_dict(m.param_vector(params, defaults=True))
+    v = m.param_dict(m.param_vector({k: x for k, x in params.items() if k != "H"},
+                                    defaults=True))
     return v["g"], v["A"], v["omega"], v["e"]
 
 
@@ -263,6 +282,44 @@ def pd_amplitude(params: Mapping[str, float], method: str = "closed") -> float:
     return brentq(f, A_f, 10 * closed, xtol=1e-15, rtol=4 * np.finfo(float).eps)
 
 
+def graze_amplitude(params: Mapping[str, float]) -> float:
+    """Amplitude where the period-one orbit (``branch=+1``) grazes the ceiling ``H``.
+
+    The ball leaves the table at ``y* = A sin(phi*)`` with ``u = g T / 2`` and
+    rises to ``y* + u^2 / (2 g) = A sin(phi*) + g T^2 / 8``; with ``cos(phi*) =
+    A_f / A`` the apex equals ``H`` at ``A_g = sqrt(A_f^2 + (H - g T^2 / 8)^2)``
+    (``H > g T^2 / 8``, so that ``sin(phi*) > 0``). Above ``A_g`` the orbit hits
+    the ceiling.
+    """
+    g, _, omega, _ = _values(params)
+    if "H" not in params:
+        raise OptionError("graze_amplitude: give the ceiling height H")
+    T = 2 * math.pi / omega
+    Hs = float(params["H"]) - g * T**2 / 8
+    if Hs <= 0:
+        raise OptionError(f"graze_amplitude: H = {params['H']:g} must exceed g T^2 / 8 = "
+                          f"{g * T**2 / 8:.10g} (the apex of the orbit at the fold)")
+    return math.hypot(fold_amplitude(params), Hs)
+
+
+def pd_graze_restitution(params: Mapping[str, float]) -> float:
+    """Restitution ``e`` where the period-doubling and ceiling-grazing curves meet.
+
+    On the period-doubling curve ``A sin(phi*) = K(e) = 2 g (1 + e^2) / (omega^2
+    (1 + e)^2)`` and at grazing ``A sin(phi*) = H - g T^2 / 8``: with ``r = (H - g
+    T^2 / 8) omega^2 / (2 g)``, ``(1 - r) e^2 - 2 r e + (1 - r) = 0``, whose root
+    in ``(0, 1)`` is returned (``1/2 < r < 1``).
+    """
+    g, _, omega, _ = _values(params)
+    T = 2 * math.pi / omega
+    r = (float(params["H"]) - g * T**2 / 8) * omega**2 / (2 * g)
+    if not 0.5 < r < 1:
+        raise OptionError(f"pd_graze_restitution: the curves meet for 0 < e < 1 only if "
+                          f"1/2 < r < 1, got r = {r:.10g}")
+    a = 1 - r
+    return (r - math.sqrt(r * r - a * a)) / a
+
+
 _SOURCE = "assumed: textbook values"
 BOUNCING_BALL = register_preset(
     Preset(
@@ -279,7 +336,8 @@ BOUNCING_BALL = register_preset(
 # ----------------------------------------------------------------- persistence
 from edubot_opt.model.registry import register_model_factory  # noqa: E402
 
-register_model_factory("bouncing_ball", lambda info: bouncing_ball_model())
+register_model_factory("bouncing_ball",
+                       lambda info: bouncing_ball_model(bool(info.get("ceiling", False))))
 
 from edubot_opt.model.registry import ModelEntry, NamedGait, register_model  # noqa: E402
 

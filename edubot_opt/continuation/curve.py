@@ -215,6 +215,36 @@ class Curve(Branch):
 
 
 # ------------------------------------------------------------------ the system
+def _sequence_rows(bvp, w, pm, boundary: dict):
+    """``(aux, rows, x(t*))`` of a sequence boundary (``x(t*)`` ``None`` for a duration).
+
+    ``duration``: ``T_j = 0``; ``graze``: ``h(x(t*)) = 0`` and ``dh/dt = 0`` with
+    ``x(t*)`` the flow of segment ``j`` from its start (at the BVP's step size).
+    """
+    sys_, L = bvp.system, bvp.layout
+    j = int(boundary["segment"])
+    if boundary["boundary"] == "duration":
+        return ca.MX.sym("none", 0), L.T(w)[j], None
+    ts = ca.MX.sym("tstar")
+    m = bvp.schedule.modes[j]
+    F = flow_function(sys_, m, bvp.options.steps_per_node * L.nodes[j])
+    xs = F(L.X(w, j, 0), ts, ca.vertcat(pm, 0))
+    names = _guard_names(sys_, m)
+    g = boundary["guard"]
+    if g not in names:
+        raise OptionError(f"continue_curve: boundary guard {g!r} is not a guard of segment "
+                          f"{j} (mode {m}): {names}")
+    k = names.index(g)
+    h = sys_.function("guards", m)(xs, pm)[k]
+    hd = sys_.function("guard_rates", m)(xs, pm)[k]
+    return ts, ca.vertcat(h, hd), xs
+
+
+def _guard_names(system, mode: str) -> list[str]:
+    """Guards of ``mode`` in the order of ``system.function('guards', mode)``."""
+    return [t.name for t in system.transitions_from(mode)] + [t.name for t in system.terminals]
+
+
 class _System:
     """The augmented system of one BVP, kind, parameter pair and boundary.
 
@@ -224,7 +254,7 @@ class _System:
     """
 
     def __init__(self, solver: GaitSolver, kind: CurveKind, index: tuple[int, int],
-                 scale: tuple[float, float], boundary: dict) -> None:
+                 scale: tuple[float, float], boundary: dict, extra: dict | None = None) -> None:
         bvp = solver.bvp
         sys_ = bvp.system
         L = bvp.layout
@@ -257,34 +287,19 @@ class _System:
             self.J = ca.Function("curve_J", [w, mu, P], [J])
         else:
             b = ca.MX.sym("b", 0)
-            j = int(boundary["segment"])
-            if boundary["boundary"] == "duration":
-                aux = ca.MX.sym("none", 0)
-                C = L.T(w)[j]
-            else:
-                ts = ca.MX.sym("tstar")
-                aux = ts
-                m = bvp.schedule.modes[j]
-                K = L.nodes[j]
-                # the segment's flow from its start with the BVP's step size
-                F = flow_function(sys_, m, bvp.options.steps_per_node * K)
-                xs = F(L.X(w, j, 0), ts, ca.vertcat(pm, 0))
-                names = [t.name for t in sys_.transitions_from(m)] + [
-                    t.name for t in sys_.terminals]
-                g = boundary["guard"]
-                if g not in names:
-                    raise OptionError(f"continue_curve: boundary guard {g!r} is not a guard "
-                                      f"of segment {j} (mode {m}): {names}")
-                k = names.index(g)
-                h = sys_.function("guards", m)(xs, pm)[k]
-                hd = sys_.function("guard_rates", m)(xs, pm)[k]
-                C = ca.vertcat(h, hd)
+            aux, C, xs = _sequence_rows(bvp, w, pm, boundary)
+            if xs is not None:
                 self._xs = xs
+        if extra is not None:
+            # a sequence boundary met by the curve: the square system of the codim-2 point
+            aux_e, C_e, xs_e = _sequence_rows(bvp, w, pm, extra)
+            aux, C = ca.vertcat(aux, aux_e), ca.vertcat(C, C_e)
         self.na = aux.shape[0]
         X = ca.vertcat(w, aux, mu)
         Fx = ca.vertcat(G, C)
         self.size = X.shape[0]
         self.fun = ca.Function("curve_F", [X, P, b], [Fx, ca.jacobian(Fx, X)])
+        self.square = extra is not None
         if hasattr(self, "_xs"):
             self.graze_state = ca.Function("graze_state", [X, P], [self._xs])
         self.nb = b.shape[0]
@@ -321,17 +336,20 @@ class _System:
         return t
 
     def newton(self, X0, base_P, b, row, target: float, tol: float, max_iter: int):
-        """Newton on ``F = 0, row . X = target``: ``(X, converged, iterations, residual)``."""
+        """Newton on ``F = 0, row . X = target``: ``(X, converged, iterations, residual)``.
+
+        ``row=None``: the system is square (a codimension-two point).
+        """
         X = np.array(X0, float)
         res = math.inf
         for it in range(1, max_iter + 1):
             F, DF = self.evaluate(X, base_P, b)
-            r = np.append(F, row @ X - target)
+            r = F if row is None else np.append(F, row @ X - target)
             res = float(np.max(np.abs(r)))
             if not np.isfinite(res):
                 return X, False, it, res
             try:
-                dx = np.linalg.solve(np.vstack([DF, row]), -r)
+                dx = np.linalg.solve(DF if row is None else np.vstack([DF, row]), -r)
             except np.linalg.LinAlgError:
                 return X, False, it, res
             X = X + dx
@@ -369,7 +387,7 @@ def _tests(kind: CurveKind, J: np.ndarray, aux: np.ndarray) -> dict[str, float]:
     if kind is CurveKind.FOLD:
         return {"fold_flip": float(np.polyval(p, -1.0)),
                 **({"resonance_1_1": float(np.polyval(dp, 1.0))} if len(J) > 1 else {})}
-    kap = float(aux[-1])
+    kap = float(aux[len(J)])
     out = {"resonance_1_1": kap - 1.0, "resonance_1_2": kap + 1.0,
            "resonance_1_3": kap + 0.5, "resonance_1_4": kap}
     if len(J) > 2:
@@ -471,8 +489,7 @@ class _Run:
                 return np.zeros(0), np.zeros(0)
             j = self.boundary["segment"]
             segs = start.bvp.sample(start.w, self.base_P)
-            names = [t.name for t in self.system.transitions_from(start.bvp.schedule.modes[j])]
-            names += [t.name for t in self.system.terminals]
+            names = _guard_names(self.system, start.bvp.schedule.modes[j])
             G = segs[j].G[names.index(self.boundary["guard"])]
             k = int(np.argmax(G[1:-1])) + 1 if G.size > 2 else 0
             Tj = float(start.durations[j])
@@ -570,15 +587,13 @@ class _Run:
                 return {**b, "value": float(sol.durations[j])}
             xs = np.asarray(self.sys.graze_state(X, self.base_P)).ravel()
             m = sol.bvp.schedule.modes[j]
-            names = [t.name for t in self.system.transitions_from(m)] + [
-                t.name for t in self.system.terminals]
-            k = names.index(b["guard"])
-            h = float(np.asarray(self.system.function("guards", m)(xs, sol.params))[k])
+            k = _guard_names(self.system, m).index(b["guard"])
+            h = float(np.asarray(self.system.function("guards", m)(xs, sol.params)).ravel()[k])
             return {**b, "value": h, "time": float(aux[0]), "state": xs.tolist()}
         m = sol.floquet().multipliers
         v = aux[: self.sys.d]
         if kind is CurveKind.NS:
-            kap = float(aux[-1])
+            kap = float(aux[self.sys.d])
             theta = math.acos(max(-1.0, min(1.0, kap)))
             crit = min(m, key=lambda z: abs(z - complex(kap, math.sqrt(max(0.0, 1 - kap**2)))))
             return {"multiplier": multipliers_json([crit])[0], "kappa": kap, "angle": theta,
@@ -732,11 +747,15 @@ class _Run:
             found = secant_locate(f, 0.0, fa, s_total, fb, lambda pl: pl[1],
                                   self.opt.locate_tol)
         info = {"cause": kind, "segment": seg, "guard": guard, "message": adm.message,
-                "sequence": list(a.sequence), "located": found is not None}
+                "sequence": list(a.sequence), "located": found is not None, "exact": False}
         if found is not None:
             Xs, s, ss = found
             pt = self._point(ss, Xs, None)
             info["margin"] = test(ss)
+            exact = self._exact_boundary(Xs, ss, kind, seg, guard)
+            if exact is not None:
+                pt, extra_info = exact
+                info.update(extra_info)
         else:
             pt = a
         words = reposed_words(self.system, tuple(a.sequence), kind, seg, guard,
@@ -746,6 +765,55 @@ class _Run:
         self.end(BranchStatus.ENDED, (
             f"the word {' '.join(a.sequence)} stops being admissible at {self.param} = "
             f"{pt.param:.10g}, {self.param2} = {pt.param2:.10g} ({adm.message})"))
+
+    def _exact_boundary(self, Xs, ss: GaitSolution, kind: str, seg, guard):
+        """The curve's point on the sequence boundary as a square system: ``(point, info)``.
+
+        A duration reaching zero adds ``T_seg = 0``, a guard firing inside the
+        segment its grazing condition (unknown ``t*``); the curve's condition and
+        these determine both parameters. ``None`` when the check that failed has no
+        such condition or Newton does not converge from the located point.
+        """
+        if kind == "duration":
+            extra = {"boundary": "duration", "segment": int(seg)}
+        elif kind in ("guard", "early_event") and guard is not None:
+            extra = {"boundary": "graze", "segment": int(seg), "guard": guard}
+        else:
+            return None
+        if self.kind is CurveKind.SEQUENCE and extra == self.boundary:
+            return None
+        sys_ = self.sys
+        sq = self.solver.cache.get(
+            ("curve", self.kind.value, sys_.index, sys_.scale,
+             tuple(sorted(self.boundary.items())), tuple(sorted(extra.items()))),
+            lambda: _System(self.solver, self.kind, sys_.index, sys_.scale, self.boundary,
+                            extra))
+        head = Xs[: sys_.n + sys_.na]
+        if extra["boundary"] == "graze":
+            j = extra["segment"]
+            G = ss.bvp.sample(ss.w, sys_.params(self.base_P, Xs))[j].G[
+                _guard_names(self.system, ss.bvp.schedule.modes[j]).index(guard)]
+            k = int(np.argmax(G))
+            head = np.append(head, float(ss.durations[j]) * k / max(G.size - 1, 1))
+        X0 = np.concatenate([head, Xs[-2:]])
+        X, ok, it, res = sq.newton(X0, self.base_P, self.b, None, 0.0, self.opt.tol,
+                                   self.opt.max_iter)
+        if not ok:
+            return None
+        Xc = np.concatenate([X[: sys_.n + sys_.na], X[-2:]])
+        w = Xc[: sys_.n]
+        P = sys_.params(self.base_P, Xc)
+        g = np.asarray(self.solver.bvp.residual(w, P)).ravel()
+        # on the boundary the orbit grazes (or has a zero segment): report, not require, its check
+        sol = self.solver.finish(P[: self.system.np], P, w, g,
+                                 {"return_status": "Solve_Succeeded", "iter_count": it}, 0.0,
+                                 None, True)
+        pt = self._point(sol, Xc, None)
+        info = {"exact": True, "boundary": extra, "residual": res,
+                "admissibility": sol.admissibility.message}
+        if extra["boundary"] == "graze":
+            info["time"] = float(X[sys_.n + sys_.na])
+        return pt, info
 
     def end(self, status: BranchStatus, message: str) -> None:
         self.curve.status, self.curve.message = status, message
