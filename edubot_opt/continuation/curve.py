@@ -59,7 +59,7 @@ from edubot_opt.continuation.branch import Branch, BranchPoint, BranchStatus, Sp
 from edubot_opt.continuation.locate import secant_locate
 from edubot_opt.continuation.sequence import reposed_words
 from edubot_opt.core import signals
-from edubot_opt.core.errors import ModelError, OptionError
+from edubot_opt.core.errors import ModelError, OptionError, ParameterError
 from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 from edubot_opt.core.validate import check_choice, check_range
 from edubot_opt.orbit.floquet import _flow_jacobians, saltation_product
@@ -524,7 +524,8 @@ class _Run:
         row = np.zeros(sys_.size)
         row[-1] = 1.0
         Xc, ok, it, res = sys_.newton(X, self.base_P, b, row, X[-1], opt.tol, 4 * opt.max_iter)
-        if not ok:
+        sol = self._solution(Xc, it, full=True) if ok else None
+        if sol is None:
             raise ModelError(f"continue_curve: the {self.kind.value} condition could not be "
                              f"solved from the start gait at {self.param2} = {mu0[1]:.10g} "
                              f"(Newton residual {res:.3g} after {it} iterations): start nearer "
@@ -535,7 +536,6 @@ class _Run:
         comp = t[-1] if abs(t[-1]) > 1e-12 else t[-2]
         if comp * self.direction < 0:
             t = -t
-        sol = self._solution(Xc, it, full=True)
         if not sol.success:
             raise ModelError(f"continue_curve: the start point is not an admissible gait: "
                              f"{sol.message}")
@@ -567,11 +567,16 @@ class _Run:
         return True
 
     # ------------------------------------------------------------- points
-    def _solution(self, X, iterations: int, full: bool) -> GaitSolution:
+    def _solution(self, X, iterations: int, full: bool) -> GaitSolution | None:
+        """The gait of a corrector solution (``None``: parameters outside their range)."""
         sys_ = self.sys
         w = X[: sys_.n]
         P = sys_.params(self.base_P, X)
         p = P[: self.system.np]
+        try:
+            self.system.param_vector(p)
+        except ParameterError:
+            return None
         g = np.asarray(self.solver.bvp.residual(w, P)).ravel()
         stats = {"return_status": "Solve_Succeeded", "iter_count": iterations}
         verify = True if full else ("fast" if self.opt.monitor else False)
@@ -642,6 +647,11 @@ class _Run:
         last = pinned is not None or n + 1 >= opt.max_points
         full = opt.full_check_every == 0 or n % opt.full_check_every == 0 or last
         sol = self._solution(X, it, full)
+        if sol is None:
+            self.end(BranchStatus.ENDED, (
+                f"the curve leaves the parameters' valid range after {self.param} = "
+                f"{self.pt.param:.10g}, {self.param2} = {self.pt.param2:.10g}"))
+            return
         if opt.monitor and sol.converged and not sol.success:
             self._boundary(sol, X)
             return
@@ -685,9 +695,10 @@ class _Run:
         """Corrector solution at arclength ``s`` from ``X0`` along ``t``: ``(X, sol)``."""
         X, ok, it, _ = self.sys.newton(X0 + s * t, self.base_P, self.b, t,
                                        float(t @ X0 + s), self.opt.tol, self.opt.max_iter)
-        if not ok:
+        sol = self._solution(X, it, full) if ok else None
+        if sol is None:
             return None, None
-        return X, self._solution(X, it, full)
+        return X, sol
 
     def _detect(self, a: CurvePoint, b: CurvePoint) -> None:
         """Locate sign changes of the codimension-two test functions between ``a`` and ``b``."""
