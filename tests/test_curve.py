@@ -110,8 +110,12 @@ def test_ball_grazing_curve_is_the_closed_form():
     sol = _ball_ceiling_gait(graze_amplitude(CEIL) - 1e-3)  # just below grazing
     boundary = {"boundary": "graze", "segment": 0, "guard": "ceiling"}
     c = continue_curve(sol, "sequence", "A", "e", boundary=boundary,
-                       bounds={"e": (0.2, 0.8)}, options=CurveOptions(max_points=60))
+                       bounds={"e": (0.2, 0.8)}, options=CurveOptions(max_points=60),
+                       at={"e": [0.35, 0.65]})
     assert c.status is BranchStatus.COMPLETED, c.message
+    # points placed on the requested values (a pinning row held to the Newton tolerance)
+    user = [s.point.param2 for s in c.special_points if s.type == "user"]
+    assert user == pytest.approx([0.65], abs=1e-12)  # 0.35 lies behind the start (e = 0.5)
     assert c.boundary == boundary and len(c.points) >= 5
     g, omega = CEIL["g"], CEIL["omega"]
     T = 2 * math.pi / omega

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -400,7 +400,8 @@ class _Run:
     """One curve continuation between its steps (see :func:`continue_curve`)."""
 
     def __init__(self, start: GaitSolution, kind: CurveKind, param: str, param2: str,
-                 bounds, boundary, opt: CurveOptions, direction: int, callback) -> None:
+                 bounds, boundary, opt: CurveOptions, direction: int, callback,
+                 at=None) -> None:
         if not start.converged or start.bvp is None:
             raise ModelError(f"continue_curve needs a converged start gait: {start.message}")
         bvp = start.bvp
@@ -422,6 +423,16 @@ class _Run:
                                                                       strict=True))
         self.scale = scale
         self.bounds = self._check_bounds(bounds, mu0)
+        self.at = {}
+        for k, values in (at or {}).items():
+            if k not in (param, param2):
+                raise OptionError(f"continue_curve: at names {k!r}, not param {param!r} or "
+                                  f"param2 {param2!r}")
+            vals = np.atleast_1d(np.asarray(values, float))
+            if vals.ndim != 1 or not np.all(np.isfinite(vals)):
+                raise OptionError(f"continue_curve: at[{k!r}] = {values!r} must be finite "
+                                  "numbers")
+            self.at[k] = tuple(float(v) for v in vals)
         self.boundary = self._check_boundary(boundary, kind, bvp)
         solver = start.solver or GaitSolver(system, bvp.schedule.events, bvp.options,
                                             nodes=bvp.layout.nodes)
@@ -624,9 +635,9 @@ class _Run:
         opt, sys_ = self.opt, self.sys
         X0, t = self.X, self.t
         Xp = X0 + self.ds * t
-        pinned = self._pin(Xp)
+        pinned = self._pin(X0, Xp)
         if pinned is not None:
-            row, target = pinned
+            row, target = pinned[:2]
         else:
             row, target = t, float(t @ Xp)
         X, ok, it, res = sys_.newton(Xp, self.base_P, self.b, row, target, opt.tol, opt.max_iter)
@@ -644,7 +655,7 @@ class _Run:
                 self.ds = max(self.ds * opt.shrink, opt.ds_min)
             return
         n = len(self.curve.points)
-        last = pinned is not None or n + 1 >= opt.max_points
+        last = (pinned is not None and pinned[3] == "bounds") or n + 1 >= opt.max_points
         full = opt.full_check_every == 0 or n % opt.full_check_every == 0 or last
         sol = self._solution(X, it, full)
         if sol is None:
@@ -670,25 +681,44 @@ class _Run:
         if self.callback is not None:
             self.callback(self.curve)
         if pinned is not None:
-            name = self.param if pinned[0][-2] else self.param2
+            name, reason = pinned[2], pinned[3]
             val = pt.param if name == self.param else pt.param2
-            self.curve.special_points.append(SpecialPoint(
-                "end", pt.param, pt, {"reason": "bounds", "name": name, "value": val}))
-            self.end(BranchStatus.COMPLETED, f"left the bounds box at {name} = {val:.10g}")
-            return
+            if reason == "at":
+                self.curve.special_points.append(SpecialPoint(
+                    "user", pt.param, pt, {"name": name, "value": val}))
+            else:
+                self.curve.special_points.append(SpecialPoint(
+                    "end", pt.param, pt, {"reason": "bounds", "name": name, "value": val}))
+                self.end(BranchStatus.COMPLETED, f"left the bounds box at {name} = {val:.10g}")
+                return
         if it <= opt.easy_iterations:
             self.ds = min(self.ds * opt.grow, opt.ds_max)
 
-    def _pin(self, Xp):
-        """The row pinning a parameter on the edge of the box the prediction leaves."""
+    def _pin(self, X0, Xp):
+        """``(row, target, name, reason)`` pinning a parameter where the step crosses a value.
+
+        ``reason`` ``'bounds'``: the prediction leaves the box (the point is put on its
+        edge, the last point); ``'at'``: it passes a value of ``at`` (a ``user`` point).
+        """
+        def pin(k, value, reason):
+            col = -2 if k == self.param else -1
+            row = np.zeros(self.sys.size)
+            row[col] = 1.0
+            return row, value / self.scale[0 if col == -2 else 1], k, reason
+
         for k, (lo, hi) in self.bounds.items():
             col = -2 if k == self.param else -1
-            s = self.scale[0 if col == -2 else 1]
-            val = Xp[col] * s
+            val = Xp[col] * self.scale[0 if col == -2 else 1]
             if val < lo or val > hi:
-                row = np.zeros(self.sys.size)
-                row[col] = 1.0
-                return row, (lo if val < lo else hi) / s
+                return pin(k, lo if val < lo else hi, "bounds")
+        for k, values in self.at.items():
+            col = -2 if k == self.param else -1
+            s = self.scale[0 if col == -2 else 1]
+            v0, v1 = X0[col] * s, Xp[col] * s
+            inside = [v for v in values if (v - v0) * (v1 - v) > 0
+                      and abs(v - v0) > 1e-12 * max(1.0, abs(v))]
+            if inside:
+                return pin(k, min(inside, key=lambda v: abs(v - v0)), "at")
         return None
 
     def _at(self, X0, t, s, full=False):
@@ -843,7 +873,8 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
                    bounds: Mapping[str, tuple[float, float]] | None = None,
                    boundary: Mapping | None = None, options: CurveOptions | None = None,
                    direction: int = +1,
-                   callback: Callable[[Curve], None] | None = None) -> Curve:
+                   callback: Callable[[Curve], None] | None = None,
+                   at: Mapping[str, Sequence[float]] | None = None) -> Curve:
     """Continue a codimension-one point of a gait in two parameters.
 
     Parameters
@@ -871,6 +902,9 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
         where the curve is parallel to it).
     callback
         Called with the curve after every accepted point.
+    at
+        ``{name: values}`` for ``param`` and/or ``param2``: the curve places a point
+        (and a ``user`` special point) at each value it passes.
 
     Returns
     -------
@@ -897,7 +931,7 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
     if isinstance(direction, bool) or direction not in (1, -1):
         raise OptionError(f"continue_curve: direction = {direction!r} is invalid: must be "
                           "+1 or -1")
-    run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback)
+    run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback, at)
     with signals.converting():
         while not run.done and len(run.curve.points) < opt.max_points:
             signals.check()
