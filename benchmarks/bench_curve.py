@@ -87,7 +87,6 @@ def main() -> None:
     # baseline: 20 one-parameter continuations, outwards from gamma = 1.5
     t0 = time.perf_counter()
     solver = sol.solver
-    n = solver.bvp.layout.size
     base = {}
     fails = 0
     for side in (at_up, at_down[::-1]):
