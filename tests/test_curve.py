@@ -211,28 +211,52 @@ def test_neimark_sacker_resonances_of_a_planar_map():
 
 
 # ===================================================================== EduBot
-@pytest.mark.slow
-def test_edubot_pd_curve_agrees_with_one_parameter_continuation():
+@pytest.fixture(scope="module")
+def edubot_pd():
     sysm = edubot_model("damped")
     P = EDUBOT.resolve()
     sol = edubot_gait(sysm, {**P, "k1": 1190.0}, "dominant")
     br = continue_gait(sol, "k1", to=1200.0)
-    c = continue_curve(curve_start(br, "pd"), "pd", "k1", "gamma", bounds={"gamma": (1.4, 1.7)},
-                       options=CurveOptions(max_points=12))
-    assert len(c.points) >= 6, c.message
-    solver = sol.solver
+    return P, sol.solver, curve_start(br, "pd")
+
+
+def _check_against_one_parameter(P, solver, pt):
+    assert pt.condition["multiplier"]["re"] == pytest.approx(-1.0, abs=1e-9)
+    # an orbit 3 above the PD in k1 at the point's gamma, continued down across it
     n = solver.bvp.layout.size
-    for pt in (c.points[2], c.points[5]):
-        assert pt.condition["multiplier"]["re"] == pytest.approx(-1.0, abs=1e-9)
-        # an orbit 3 above the PD in k1 at the point's gamma, continued down across it
-        p = {**P, "k1": pt.param + 3.0, "gamma": pt.param2}
-        start = solver.solve(p, pt.w[:n])
-        assert start.success, start.message
-        b1 = continue_gait(start, "k1", to=pt.param - 3.0)
-        (sp,) = [s for s in b1.special_points if s.type == "period_doubling"]
-        # the branch brackets the PD to locate_tol = 1e-8 in k1; the curve point solves
-        # det-free (J + I) v = 0 to 1e-12, i.e. k1 to 1e-12 / |d m / d k1| (~1e-3 per unit)
-        assert abs(sp.param - pt.param) <= 1e-7
+    start = solver.solve({**P, "k1": pt.param + 3.0, "gamma": pt.param2}, pt.w[:n])
+    assert start.success, start.message
+    b1 = continue_gait(start, "k1", to=pt.param - 3.0)
+    (sp,) = [s for s in b1.special_points if s.type == "period_doubling"]
+    # the branch brackets the PD to locate_tol = 1e-8 in k1; the curve point solves
+    # (J + I) v = 0 to 1e-12, i.e. k1 to 1e-12 / |d m / d k1| (about 1e-3 per unit k1):
+    # 1e-7 is the tolerance, with margin (measured 4e-11 .. 8e-11)
+    assert abs(sp.param - pt.param) <= 1e-7
+
+
+def test_edubot_pd_curve_agrees_with_one_parameter_continuation(edubot_pd):
+    P, solver, start = edubot_pd
+    c = continue_curve(start, "pd", "k1", "gamma", bounds={"gamma": (1.4, 1.7)},
+                       options=CurveOptions(max_points=4))
+    assert c.status is BranchStatus.MAX_POINTS, c.message
+    assert c.points[0].param2 == pytest.approx(1.5, abs=1e-12)  # corrected at fixed gamma
+    _check_against_one_parameter(P, solver, c.points[2])
+
+
+@pytest.mark.slow
+def test_edubot_pd_curve_ends_where_leg_2_grazes_its_liftoff(edubot_pd):
+    P, solver, start = edubot_pd
+    c = continue_curve(start, "pd", "k1", "gamma", bounds={"gamma": (1.4, 1.7)})
+    assert c.status is BranchStatus.ENDED, c.message
+    # (the last points are within 3 in k1 of the grazing, where the start orbit is inadmissible)
+    _check_against_one_parameter(P, solver, c.points[len(c.points) // 2])
+    (sp,) = c.special_points
+    assert sp.type == "sequence_boundary" and sp.info["exact"] is True
+    assert sp.info["guard"] == "LO2" and sp.info["segment"] == 3
+    # PD and grazing solved together to 1e-12; the grazing point is admissible (margin 0)
+    assert sp.info["residual"] <= 1e-11
+    assert sp.point.param2 == pytest.approx(1.52025, abs=1e-4)  # measured 1.520247614
+    assert all(pt.param2 < sp.point.param2 for pt in c.points)
 
 
 # ================================================================== validation
