@@ -192,7 +192,10 @@ class Curve(Branch):
     ``fold_ns``, ``flip_ns``, ``sequence_boundary``) and the ``end``;
     ``status`` a :class:`~edubot_opt.continuation.branch.BranchStatus`:
     ``completed`` (left the ``bounds`` box: the last point is on its edge),
-    ``max_points``, ``ended`` (stopped at a sequence boundary), ``stalled``.
+    ``max_points``, ``ended`` (stopped at a sequence boundary, or where a
+    parameter leaves its valid range), ``stalled`` (the step fell below
+    ``ds_min``). ``user`` special points are the values asked for with ``at``;
+    ``elapsed`` is the wall-clock time of the run (s).
     """
 
     kind: CurveKind = CurveKind.FOLD
