@@ -152,6 +152,16 @@ def test_pd_curve_stops_where_it_meets_the_grazing_curve():
     # beyond, the ball hits the ceiling once per period: the re-posed word is offered
     assert {"how": "reorder", "word": ["impact", "ceiling", "impact"]} in sp.info[
         "reposed_words"]
+    # asked to re-pose, the curve tries it beyond the point; its BVP converges to an orbit
+    # that meets the ceiling descending (rate < 0, inadmissible), so the curve ends there
+    c2 = continue_curve(sol, "pd", "A", "e", direction=-1, bounds={"e": (0.05, 0.9)},
+                        options=CurveOptions(max_points=80, sequence_changes=True))
+    assert c2.status is BranchStatus.ENDED and len(c2.points) == len(c.points)
+    (sp2,) = c2.special_points
+    assert sp2.info["continued"] is False and sp2.info["new_sequence"] is None
+    (tried,) = sp2.info["tried"]
+    assert tried["word"] == ["impact", "ceiling", "impact"]
+    assert "against its direction" in tried["message"]
 
 
 # ======================================================== codimension-two points

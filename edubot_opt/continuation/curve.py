@@ -57,14 +57,14 @@ import numpy as np
 
 from edubot_opt.continuation.branch import Branch, BranchPoint, BranchStatus, SpecialPoint
 from edubot_opt.continuation.locate import secant_locate
-from edubot_opt.continuation.sequence import reposed_words
+from edubot_opt.continuation.sequence import reposed_words, reposings
 from edubot_opt.core import signals
 from edubot_opt.core.errors import ModelError, OptionError, ParameterError
 from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 from edubot_opt.core.validate import check_choice, check_range
 from edubot_opt.orbit.floquet import _flow_jacobians, saltation_product
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver, segment_margins
-from edubot_opt.orbit.transcription import flow_function
+from edubot_opt.orbit.transcription import choose_nodes, flow_function
 
 __all__ = ["CurveKind", "CurveOptions", "CurvePoint", "Curve", "continue_curve", "curve_start",
            "SPECIAL_TYPES"]
@@ -88,6 +88,8 @@ SPECIAL_TYPES = {CurveKind.FOLD: "fold", CurveKind.PD: "period_doubling",
 
 #: boundary kinds of ``kind='sequence'``
 BOUNDARIES = ("duration", "graze")
+#: re-posed words tried beyond a sequence boundary
+MAX_REPOSINGS = 6
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,16 @@ class CurveOptions:
         Locate codimension-two points by their test functions.
     monitor
         Check admissibility along the curve and stop at a sequence boundary.
+    sequence_changes
+        Beyond a sequence boundary, try the re-posed words (a BVP solve each, in
+        the old orbit split at the inserted events, then from the section state)
+        at the failed step's parameters, and go on in the first admissible one
+        that continues the old orbit (fold / pd / ns curves). Off by default: each
+        new word builds a BVP (about 10 s for EduBot), and the EduBot curves end
+        where no word continues (the attempts are kept in the special point's
+        ``tried``).
+    max_sequence_changes
+        Upper bound on re-posings along one curve.
     """
 
     ds: float = 0.02
@@ -140,6 +152,8 @@ class CurveOptions:
     full_check_every: int = 10
     detect: bool = True
     monitor: bool = True
+    sequence_changes: bool = False
+    max_sequence_changes: int = 4
 
     def __post_init__(self) -> None:
         o = "CurveOptions"
@@ -160,6 +174,7 @@ class CurveOptions:
             check_range(o, f"scale[{k}]", s, 0.0)
         object.__setattr__(self, "scale", tuple(float(s) for s in self.scale))
         check_range(o, "full_check_every", self.full_check_every, 0, integer=True)
+        check_range(o, "max_sequence_changes", self.max_sequence_changes, 0, integer=True)
 
 
 @dataclass
@@ -414,7 +429,7 @@ class _Run:
 
     def __init__(self, start: GaitSolution, kind: CurveKind, param: str, param2: str,
                  bounds, boundary, opt: CurveOptions, direction: int, callback,
-                 at=None) -> None:
+                 at=None, curve: Curve | None = None) -> None:
         if not start.converged or start.bvp is None:
             raise ModelError(f"continue_curve needs a converged start gait: {start.message}")
         bvp = start.bvp
@@ -453,11 +468,13 @@ class _Run:
         self.sys = solver.cache.get(
             ("curve", kind.value, (i1, i2), scale, tuple(sorted(self.boundary.items()))),
             lambda: _System(solver, kind, (i1, i2), scale, self.boundary))
-        self.curve = Curve(system.name, param, system.param_dict(start.params), opt,
-                           kind=kind, param2=param2, boundary=dict(self.boundary),
-                           bounds={k: tuple(v) for k, v in self.bounds.items()},
-                           transcription={"steps_per_node": bvp.options.steps_per_node,
-                                          "closing": bvp.options.closing})
+        self.curve = curve if curve is not None else Curve(
+            system.name, param, system.param_dict(start.params), opt, kind=kind, param2=param2,
+            boundary=dict(self.boundary), bounds={k: tuple(v) for k, v in self.bounds.items()},
+            transcription={"steps_per_node": bvp.options.steps_per_node,
+                           "closing": bvp.options.closing})
+        #: ``(gait, direction)`` in a new word beyond a sequence boundary, to go on from
+        self.beyond: tuple[GaitSolution, int] | None = None
         self.direction = 1.0 if direction >= 0 else -1.0
         self.done = False
         self.ds = opt.ds
@@ -816,9 +833,71 @@ class _Run:
                               self.solver.bvp.options.closing)
         info["reposed_words"] = [{"how": how, "word": list(wd)} for how, wd, _ in words]
         self.curve.special_points.append(SpecialPoint("sequence_boundary", pt.param, pt, info))
+        if self.opt.sequence_changes and self.kind is not CurveKind.SEQUENCE:
+            self._repose(sol, X, pt, info, kind, seg, guard)
         self.end(BranchStatus.ENDED, (
             f"the word {' '.join(a.sequence)} stops being admissible at {self.param} = "
             f"{pt.param:.10g}, {self.param2} = {pt.param2:.10g} ({adm.message})"))
+
+    def _repose(self, sol: GaitSolution, X, pt: CurvePoint, info: dict, kind: str, seg,
+                guard) -> None:
+        """Find an orbit in a new word beyond the boundary, near the old word's orbit there.
+
+        ``sol`` is the old word's (inadmissible) orbit at the failed step's parameters
+        ``X``; each re-posed word (:func:`~edubot_opt.continuation.sequence.reposings`) is
+        solved there, split from ``sol`` where the new word inserts events. The first
+        admissible one whose section state is within ten times the step's change of
+        ``sol``'s becomes ``self.beyond``; every attempt is recorded in ``info['tried']``.
+        """
+        system = self.system
+        bvp = self.solver.bvp
+        p = self.sys.params(self.base_P, X)[: system.np]
+        q = sol.q0
+        cands = reposings(system, p, q, tuple(sol.sequence), bvp.options.closing, kind, seg,
+                          guard)[:MAX_REPOSINGS]
+        gap_tol = max(1e-6, 10 * float(np.max(np.abs(q - pt.q0))))
+        tried = []
+        solvers: dict = {}
+
+        def solver_for(events, nodes):
+            key = (tuple(events), tuple(nodes))
+            if key not in solvers:
+                solvers[key] = GaitSolver(system, events, bvp.options, options=self.solver.options,
+                                          nodes=nodes)
+            return solvers[key]
+
+        def attempt(rp, near):
+            guess = rp.guess(system, p, q, near)
+            nodes = choose_nodes(system, rp.schedule.modes, guess, p, bvp.options, None)
+            solver = solver_for(rp.schedule.events, nodes)
+            return solver.solve(p, solver.bvp.pack_guess(guess))
+
+        for rp in cands:
+            new, msgs = None, []
+            for near in (sol, None):
+                try:
+                    new = attempt(rp, near)
+                    msgs.append(new.message)
+                except (ModelError, ArithmeticError) as exc:
+                    msgs.append(f"no guess: {exc}")
+                    new = None
+                if new is not None and new.success:
+                    break
+            rec = {"how": rp.how, "word": list(rp.word), "message": "; ".join(msgs)}
+            if new is not None and new.success:
+                gap = float(np.max(np.abs(new.q0 - q)))
+                rec["gap"] = gap
+                if gap <= gap_tol:
+                    tried.append(rec)
+                    d = X[-1] - self.sys.split(pt.w)[2][-1] if pt.w is not None else 0.0
+                    self.beyond = (new, 1 if d >= 0 else -1)
+                    info["new_sequence"] = list(rp.word)
+                    break
+                rec["message"] = f"not continuous: section state {gap:.3g} from the old orbit"
+            tried.append(rec)
+        info["tried"] = tried
+        info["continued"] = False  # set by continue_curve once the curve goes on
+        info.setdefault("new_sequence", None)
 
     def _exact_boundary(self, Xs, ss: GaitSolution, kind: str, seg, guard):
         """The curve's point on the sequence boundary as a square system: ``(point, info)``.
@@ -945,11 +1024,29 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
         raise OptionError(f"continue_curve: direction = {direction!r} is invalid: must be "
                           "+1 or -1")
     run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback, at)
+    changes = 0
+    t0 = time.perf_counter()
     with signals.converting():
-        while not run.done and len(run.curve.points) < opt.max_points:
-            signals.check()
-            run.step()
-    return run.finish()
+        while True:
+            while not run.done and len(run.curve.points) < opt.max_points:
+                signals.check()
+                run.step()
+            curve = run.finish()
+            if (run.beyond is None or changes >= opt.max_sequence_changes
+                    or len(curve.points) >= opt.max_points):
+                break
+            sp = curve.special_points[-1]
+            gait, d = run.beyond
+            try:
+                run = _Run(gait, kind, param, param2, bounds, boundary, opt, d, callback, at,
+                           curve=curve)
+            except (ModelError, OptionError) as exc:
+                sp.info["continue_error"] = str(exc)
+                break
+            sp.info["continued"] = True
+            changes += 1
+    curve.elapsed = time.perf_counter() - t0
+    return curve
 
 
 def curve_start(branch: Branch, kind: str | CurveKind, index: int = 0) -> GaitSolution:
