@@ -197,6 +197,25 @@ def test_fold_flip_on_the_pd_and_fold_curves_of_a_planar_map():
     assert abs(ff.point.param2) <= 1e-9
 
 
+def test_fold_curve_of_a_period_two_orbit():
+    """The 2-cycle x = +-sqrt(-a) of the flip map with y at its fold: J is the 2-fold map."""
+    m = planar_map_model("fold_flip")
+    sol = solve_gait(m, {"a": -0.25, "b": 0.0}, [0.5, 0.0], transcription=PERIODIC,
+                     sequence="tick tick tick")
+    assert sol.success and sol.half_strides == 2, sol.message
+    c = continue_curve(sol, "fold", "b", "a", bounds={"a": (-0.5, -0.05)},
+                       options=CurveOptions(max_points=40, scale=(1.0, 1.0)))
+    assert c.status is BranchStatus.COMPLETED, c.message
+    assert len(c.points) >= 5
+    for pt in c.points:
+        a = pt.param2
+        assert abs(pt.param) <= 1e-12  # the fold of y' = y + b + y^2 is b = 0 (y = 0)
+        assert pt.q0 == pytest.approx([math.sqrt(-a), 0.0], abs=1e-12)
+        # multipliers of the 2-fold map: f'(x)^2 = (2 a - 1)^2 in x, (1 + 2 y)^2 = 1 in y
+        assert sorted(pt.multipliers.real) == pytest.approx([1.0, (2 * a - 1) ** 2], abs=1e-10)
+    assert [s.type for s in c.special_points] == ["end"]
+
+
 def test_neimark_sacker_resonances_of_a_planar_map():
     m = planar_map_model("ns")
     sol = solve_gait(m, {"a": 0.0, "b": 0.9}, [0.0, 0.0], transcription=PERIODIC,
