@@ -18,6 +18,12 @@ point is known in closed form. Both maps have parameters ``a`` and ``b``.
     (the Neimark-Sacker curve; for ``|b| > 1`` a neutral saddle ``m, 1/m``),
     with the strong resonances 1:1 at ``b = 1``, 1:2 at ``b = -1``, 1:3 at
     ``b = -1/2`` and 1:4 at ``b = 0``.
+
+With ``mark=True`` a second event ``mark`` (identity reset) fires at
+``s = 1/2 + a + y``: the word ``tick mark tick`` has a first segment of duration
+``T_0 = 1/2 + a + y``, which vanishes (a sequence boundary) at ``a = sqrt(-b) - 1/2``
+on the fold-flip map's fixed point ``y = -sqrt(-b)``, and meets the
+period-doubling curve ``a = 0`` at ``b = -1/4``.
 """
 
 from __future__ import annotations
@@ -37,13 +43,15 @@ MAPS = ("fold_flip", "ns")
 
 
 @functools.cache
-def planar_map_model(kind: str) -> HybridSystem:
+def planar_map_model(kind: str, mark: bool = False) -> HybridSystem:
     """Build the hybrid system whose return map is the planar map ``kind``.
 
     Parameters
     ----------
     kind
         ``'fold_flip'`` or ``'ns'`` (see the module docstring).
+    mark
+        Add the event ``mark`` at ``s = 1/2 + a + y`` (identity reset).
 
     Returns
     -------
@@ -55,7 +63,7 @@ def planar_map_model(kind: str) -> HybridSystem:
     if kind not in MAPS:
         raise OptionError(f"planar_map_model: kind = {kind!r} is invalid: must be one of {MAPS}")
     sysm = HybridSystem(
-        f"planar-map-{kind}",
+        f"planar-map-{kind}" + ("-mark" if mark else ""),
         [StateVar("x", "", "first coordinate"), StateVar("y", "", "second coordinate"),
          StateVar("s", "", "clock")],
         [Parameter("a", 0.0, "", description="first parameter"),
@@ -71,10 +79,14 @@ def planar_map_model(kind: str) -> HybridSystem:
     sysm.add_mode(MODE, ca.vertcat(0, 0, 1))
     sysm.add_transition("tick", MODE, MODE, s - 1, +1, reset=ca.vertcat(fx, fy, 0),
                         info={"kind": "section"})
+    if mark:
+        sysm.add_transition("mark", MODE, MODE, s - (0.5 + a + y), +1,
+                            reset=ca.vertcat(x, y, s), info={"kind": "mark"})
     sysm.set_section([(MODE, "tick")], pre_mode=MODE, chart=ca.vertcat(x, y),
                      chart_names=("x", "y"), lift=lambda q: ca.vertcat(q[0], q[1], 1))
-    sysm.info.update({"family": "planar_map", "map": kind})
+    sysm.info.update({"family": "planar_map", "map": kind, "mark": bool(mark)})
     return sysm
 
 
-register_model_factory("planar_map", lambda info: planar_map_model(str(info["map"])))
+register_model_factory("planar_map", lambda info: planar_map_model(
+    str(info["map"]), bool(info.get("mark", False))))

@@ -164,6 +164,37 @@ def test_pd_curve_stops_where_it_meets_the_grazing_curve():
     assert "against its direction" in tried["message"]
 
 
+def test_zero_duration_curve_and_where_the_pd_curve_meets_it():
+    """``mark`` fires T_0 = 1/2 + a + y after the tick: T_0 = 0 on a = sqrt(-b) - 1/2."""
+    m = planar_map_model("fold_flip", mark=True)
+    opt = CurveOptions(max_points=40, scale=(1.0, 1.0))
+    b = -0.25
+    sol = solve_gait(m, {"a": math.sqrt(-b) - 0.5 + 0.01, "b": b}, [0.0, -0.5],
+                     transcription=PERIODIC, sequence="tick mark tick")
+    assert sol.success, sol.message
+    c = continue_curve(sol, "sequence", "a", "b", boundary={"boundary": "duration", "segment": 0},
+                       bounds={"b": (-0.5, -0.01)}, options=opt)
+    assert c.status is BranchStatus.COMPLETED, c.message
+    assert len(c.points) >= 5 and c.points[0].param2 == b
+    for pt in c.points:
+        # the map is exact (the flow is s' = 1): the closed form to rounding (measured 1e-16)
+        assert abs(pt.param - (math.sqrt(-pt.param2) - 0.5)) <= CLOSED_TOL
+        assert abs(pt.durations[0]) <= 1e-12 and pt.condition["value"] == pt.durations[0]
+        assert pt.q0 == pytest.approx([0.0, -math.sqrt(-pt.param2)], abs=1e-12)
+    # the PD curve a = 0 runs into the boundary at b = -1/4: PD and T_0 = 0 solved together
+    sol = solve_gait(m, {"a": 0.0, "b": -0.04}, [0.0, -0.2], transcription=PERIODIC,
+                     sequence="tick mark tick")
+    assert sol.success, sol.message
+    c = continue_curve(sol, "pd", "a", "b", direction=-1, bounds={"b": (-0.5, 0.0)}, options=opt)
+    assert c.status is BranchStatus.ENDED, c.message
+    (sp,) = c.special_points
+    assert sp.type == "sequence_boundary" and sp.info["cause"] == "duration"
+    assert sp.info["exact"] is True and sp.info["segment"] == 0
+    assert sp.point.param2 == pytest.approx(-0.25, abs=1e-12)
+    assert abs(sp.param) <= 1e-12 and abs(sp.point.durations[0]) <= 1e-12
+    assert all(pt.param2 > -0.25 for pt in c.points)
+
+
 # ======================================================== codimension-two points
 def test_fold_flip_on_the_pd_and_fold_curves_of_a_planar_map():
     m = planar_map_model("fold_flip")

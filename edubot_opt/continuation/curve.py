@@ -49,7 +49,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import casadi as ca
@@ -63,7 +63,13 @@ from edubot_opt.core.errors import ModelError, OptionError, ParameterError
 from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 from edubot_opt.core.validate import check_choice, check_range
 from edubot_opt.orbit.floquet import _flow_jacobians, saltation_product
-from edubot_opt.orbit.solve import GaitSolution, GaitSolver, segment_margins
+from edubot_opt.orbit.solve import (
+    GaitSolution,
+    GaitSolver,
+    GaitStatus,
+    check_admissibility_fast,
+    segment_margins,
+)
 from edubot_opt.orbit.transcription import choose_nodes, flow_function
 
 __all__ = ["CurveKind", "CurveOptions", "CurvePoint", "Curve", "continue_curve", "curve_start",
@@ -621,6 +627,27 @@ class _Run:
         g = np.asarray(self.solver.bvp.residual(w, P)).ravel()
         stats = {"return_status": "Solve_Succeeded", "iter_count": iterations}
         verify = True if full else ("fast" if self.opt.monitor else False)
+        if self.boundary.get("boundary") == "duration":
+            # on a zero-duration boundary the segment's own duration is the condition, not a
+            # failure, and the simulator cannot follow two coincident events in the word's
+            # order: the fine-grid check with the zero duration allowed
+            sol = self.solver.finish(p, P, w, g, stats, 0.0, None, False)
+            if verify and sol.converged:
+                # checked as the limit of the word: the segment given a duration of 1e-15 s
+                # (moving the states by that times their rate), durations > 0 required
+                wc = np.array(w, float)
+                k = self.solver.bvp.layout.i_T.start + int(self.boundary["segment"])
+                wc[k] = max(wc[k], 1e-15)
+                sopt = replace(self.solver.options, min_duration=0.0)
+                adm = check_admissibility_fast(self.system, self.solver.bvp, wc, p, sopt)
+                ok = adm.success and sol.residual <= self.solver.options.tol
+                sol = replace(sol, admissibility=adm, success=ok,
+                              error_estimate=adm.error_estimate,
+                              status=GaitStatus.NOT_VERIFIED if ok else GaitStatus.INADMISSIBLE,
+                              message="converged and admissible (fine-grid check, zero "
+                                      "duration allowed)" if ok else f"inadmissible: "
+                                      f"{adm.message}")
+            return sol
         return self.solver.finish(p, P, w, g, stats, 0.0, None, verify)
 
     def _condition(self, sol: GaitSolution, X) -> dict:
