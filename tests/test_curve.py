@@ -87,6 +87,10 @@ def test_ball_fold_and_pd_curves_are_the_closed_forms(ball_branch, kind, closed,
                                    rtol=0, atol=1e-6 if kind == "fold" else 1e-9)
         assert pt.sequence == ("impact", "impact")
         assert pt.residual <= 1e-11
+        # w: the gait BVP's unknowns; x: the curve's (w, v, A / s_1, e / s_2), with its tangent
+        assert pt.w.shape == (start.bvp.layout.size,)
+        assert pt.x.shape == pt.tangent.shape == (start.bvp.layout.size + 2 + 2,)
+        np.testing.assert_array_equal(pt.x[: len(pt.w)], pt.w)
     # no multiplier of the ball's map reaches the other of +-1 (det J = e^2 < 1): no codim-2
     assert [s.type for s in c.special_points] == ["end"]
     json.loads(dumps(c.to_dict()))
@@ -283,8 +287,7 @@ def edubot_pd():
 def _check_against_one_parameter(P, solver, pt):
     assert pt.condition["multiplier"]["re"] == pytest.approx(-1.0, abs=1e-9)
     # an orbit 3 above the PD in k1 at the point's gamma, continued down across it
-    n = solver.bvp.layout.size
-    start = solver.solve({**P, "k1": pt.param + 3.0, "gamma": pt.param2}, pt.w[:n])
+    start = solver.solve({**P, "k1": pt.param + 3.0, "gamma": pt.param2}, pt.w)
     assert start.success, start.message
     b1 = continue_gait(start, "k1", to=pt.param - 3.0)
     (sp,) = [s for s in b1.special_points if s.type == "period_doubling"]

@@ -196,11 +196,15 @@ class CurvePoint(BranchPoint):
 
     param2: float = math.nan
     condition: dict = field(default_factory=dict)
+    #: the curve's unknowns ``(w, aux, param / s_1, param2 / s_2)`` (``tangent`` is
+    #: the curve's tangent in them); ``w`` is the gait BVP's decision vector alone
+    x: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         d = super().to_dict()
         d["param2"] = self.param2
         d["condition"] = to_jsonable(self.condition)
+        d["x"] = None if self.x is None else self.x.tolist()
         return d
 
 
@@ -683,9 +687,9 @@ class _Run:
             durations=sol.durations.copy(), period=sol.period,
             multipliers=fl.multipliers.copy(), stable=fl.stable,
             spectral_radius=fl.spectral_radius, error_estimate=sol.error_estimate,
-            residual=sol.residual, w=np.array(X), tangent=None if t is None else np.array(t),
+            residual=sol.residual, w=sol.w.copy(), tangent=None if t is None else np.array(t),
             nodes=sol.bvp.layout.nodes, solution=sol, param2=float(mu[1]),
-            condition=self._condition(sol, X))
+            condition=self._condition(sol, X), x=np.array(X))
 
     # -------------------------------------------------------------- steps
     def step(self) -> None:
@@ -789,16 +793,16 @@ class _Run:
 
     def _detect(self, a: CurvePoint, b: CurvePoint) -> None:
         """Locate sign changes of the codimension-two test functions between ``a`` and ``b``."""
-        fa = _tests(self.kind, a.solution.floquet().jacobian, self.sys.split(a.w)[1])
-        fb = _tests(self.kind, b.solution.floquet().jacobian, self.sys.split(b.w)[1])
-        s_total = float(np.linalg.norm(b.w - a.w))
+        fa = _tests(self.kind, a.solution.floquet().jacobian, self.sys.split(a.x)[1])
+        fb = _tests(self.kind, b.solution.floquet().jacobian, self.sys.split(b.x)[1])
+        s_total = float(np.linalg.norm(b.x - a.x))
         for name, va in fa.items():
             vb = fb.get(name, math.nan)
             if not (np.isfinite(va) and np.isfinite(vb) and va * vb < 0):
                 continue
 
             def f(s, name=name):
-                X, sol = self._at(a.w, a.tangent, s)
+                X, sol = self._at(a.x, a.tangent, s)
                 if X is None:
                     return math.nan, None
                 return _tests(self.kind, sol.floquet().jacobian, self.sys.split(X)[1])[name], \
@@ -809,7 +813,7 @@ class _Run:
             if found is None:
                 continue
             X, s, sol = found
-            X, sol = self._at(a.w, a.tangent, s, full=True)
+            X, sol = self._at(a.x, a.tangent, s, full=True)
             pt = self._point(sol, X, None)
             info = {"test": name, "multipliers": multipliers_json(pt.multipliers),
                     "param2": pt.param2}
@@ -831,13 +835,13 @@ class _Run:
                 return dmin if kind == "domain" else -margins[guard]
             return 1.0 if s_sol.success else -1.0
 
-        s_total = float(self.t @ (X - a.w))
+        s_total = float(self.t @ (X - a.x))
         fa, fb = test(a.solution), test(sol)
         found = None
         if fa > 0 and fb <= 0:
 
             def f(s):
-                Xs, ss = self._at(a.w, a.tangent, s)
+                Xs, ss = self._at(a.x, a.tangent, s)
                 if Xs is None:
                     return math.nan, None
                 return test(ss), (Xs, s, ss)
@@ -916,7 +920,7 @@ class _Run:
                 rec["gap"] = gap
                 if gap <= gap_tol:
                     tried.append(rec)
-                    d = X[-1] - self.sys.split(pt.w)[2][-1] if pt.w is not None else 0.0
+                    d = X[-1] - pt.x[-1]
                     self.beyond = (new, 1 if d >= 0 else -1)
                     info["new_sequence"] = list(rp.word)
                     break
