@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -344,3 +345,24 @@ def test_options_and_arguments_are_validated(ball_branch):
     # a gait far from any fold: the fold condition has no solution near it
     with pytest.raises(ModelError, match="could not be solved"):
         continue_curve(curve_start(ball_branch, "pd"), "fold", "A", "e")
+
+
+def test_a_curve_is_resumed_from_its_last_point(ball_branch):
+    start = curve_start(ball_branch, "pd")
+    opt = CurveOptions(max_points=12)
+    whole = continue_curve(start, "pd", "A", "e", options=opt)
+    part = continue_curve(start, "pd", "A", "e", options=replace(opt, max_points=6))
+    assert part.status is BranchStatus.MAX_POINTS and len(part.points) == 6
+    last = part.points[-1]
+    again = last.solution.solver.solve({**BB, "A": last.param, "e": last.param2}, last.w)
+    assert again.success, again.message
+    res = continue_curve(again, "pd", "A", "e", options=opt, curve=part)
+    assert res is part and len(res.points) == 12 and res.status is BranchStatus.MAX_POINTS
+    # the first points kept, then on along the same curve in the same direction (the step
+    # size restarts at options.ds, so the new points are others than the uninterrupted run's)
+    np.testing.assert_allclose(res.values[:6], whole.values[:6], rtol=0, atol=1e-12)
+    assert np.all(np.diff(res.values2) > 0)
+    for pt in res.points:
+        assert abs(pt.param - pd_amplitude({**BB, "e": pt.param2})) <= CLOSED_TOL
+    with pytest.raises(ModelError, match="resume"):
+        continue_curve(start, "pd", "A", "e", options=opt, curve=part)

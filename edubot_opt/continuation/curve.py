@@ -228,6 +228,8 @@ class Curve(Branch):
     boundary: dict = field(default_factory=dict)
     bounds: dict = field(default_factory=dict)
     elapsed: float = 0.0
+    #: ``(s_1, s_2)``: the parameter scales of the arclength (and of ``CurvePoint.x``)
+    scale: tuple = ()
 
     @property
     def values2(self) -> np.ndarray:
@@ -238,7 +240,7 @@ class Curve(Branch):
         d.update({"kind": self.kind.value, "param2": self.param2,
                   "boundary": to_jsonable(dict(self.boundary)),
                   "bounds": {k: list(v) for k, v in self.bounds.items()},
-                  "elapsed": self.elapsed})
+                  "elapsed": self.elapsed, "scale": list(self.scale)})
         return d
 
 
@@ -439,7 +441,7 @@ class _Run:
 
     def __init__(self, start: GaitSolution, kind: CurveKind, param: str, param2: str,
                  bounds, boundary, opt: CurveOptions, direction: int, callback,
-                 at=None, curve: Curve | None = None) -> None:
+                 at=None, curve: Curve | None = None, resume: bool = False) -> None:
         if not start.converged or start.bvp is None:
             raise ModelError(f"continue_curve needs a converged start gait: {start.message}")
         bvp = start.bvp
@@ -459,6 +461,8 @@ class _Run:
         mu0 = (float(self.base_P[i1]), float(self.base_P[i2]))
         scale = tuple(s or (abs(m) if m != 0 else 1.0) for s, m in zip(opt.scale, mu0,
                                                                       strict=True))
+        if curve is not None and curve.scale:
+            scale = tuple(curve.scale)  # the arclength metric (and stored x) of the curve
         self.scale = scale
         self.bounds = self._check_bounds(bounds, mu0)
         self.at = {}
@@ -482,9 +486,19 @@ class _Run:
             system.name, param, system.param_dict(start.params), opt, kind=kind, param2=param2,
             boundary=dict(self.boundary), bounds={k: tuple(v) for k, v in self.bounds.items()},
             transcription={"steps_per_node": bvp.options.steps_per_node,
-                           "closing": bvp.options.closing})
+                           "closing": bvp.options.closing}, scale=scale)
         #: ``(gait, direction)`` in a new word beyond a sequence boundary, to go on from
         self.beyond: tuple[GaitSolution, int] | None = None
+        self.resume = resume
+        if resume:
+            c = self.curve
+            if (c.kind, c.param, c.param2) != (kind, param, param2) or c.boundary != dict(
+                    self.boundary):
+                raise OptionError(f"continue_curve: the curve to resume is a {c.kind.value} "
+                                  f"curve in ({c.param}, {c.param2}), not {kind.value} in "
+                                  f"({param}, {param2})")
+            c.special_points = [sp for sp in c.special_points if sp.type != "end"]
+            c.status, c.message, c.options = BranchStatus.RUNNING, "", opt
         self.direction = 1.0 if direction >= 0 else -1.0
         self.done = False
         self.ds = opt.ds
@@ -569,8 +583,23 @@ class _Run:
 
     def _initial(self, start: GaitSolution, mu0) -> None:
         sys_, opt = self.sys, self.opt
-        aux, b = self._initial_aux(start)
-        X = np.concatenate([start.w, aux, [mu0[0] / self.scale[0], mu0[1] / self.scale[1]]])
+        last = self.curve.points[-1] if self.resume and self.curve.points else None
+        if last is not None and last.x is not None and last.x.shape == (sys_.size,):
+            if max(abs(last.param - mu0[0]) / self.scale[0],
+                   abs(last.param2 - mu0[1]) / self.scale[1]) > 1e-9 or np.max(
+                    np.abs(last.z0 - start.z0)) > 1e-8:
+                raise ModelError("continue_curve: to resume a curve, start from (a re-solve "
+                                 "of) its last point")
+            X = np.array(last.x, float)
+            X[: sys_.n] = start.w
+            self.b = np.zeros(sys_.nb)
+            self._renew_border(X)  # the border vectors from the stored eigenvector
+            b = self.b
+        else:
+            last = None
+            aux, b = self._initial_aux(start)
+            X = np.concatenate([start.w, aux, [mu0[0] / self.scale[0],
+                                               mu0[1] / self.scale[1]]])
         # correct at fixed param2: the codimension-one point of the one-parameter branch
         row = np.zeros(sys_.size)
         row[-1] = 1.0
@@ -585,14 +614,19 @@ class _Run:
         self._renew_border(Xc)
         t = sys_.tangent(Xc, self.base_P, self.b)
         comp = t[-1] if abs(t[-1]) > 1e-12 else t[-2]
-        if comp * self.direction < 0:
+        if last is not None and last.tangent is not None and last.tangent.shape == t.shape:
+            comp = float(t @ last.tangent)  # resume in the direction of travel
+        if comp * (1.0 if last is not None else self.direction) < 0:
             t = -t
         if not sol.success:
             raise ModelError(f"continue_curve: the start point is not an admissible gait: "
                              f"{sol.message}")
         self.X, self.t = Xc, t
         pt = self._point(sol, Xc, t)
-        self.curve.points.append(pt)
+        if last is not None:
+            self.curve.points[-1] = pt
+        else:
+            self.curve.points.append(pt)
         self.pt = pt
         if self.callback is not None:
             self.callback(self.curve)
@@ -611,9 +645,10 @@ class _Run:
             u = u - (u @ v) * v
             self.b = u / np.linalg.norm(u)
             return True
-        cos = (self.b @ v) / (np.linalg.norm(self.b) * np.linalg.norm(v))
-        if abs(cos) > 0.9 and abs(np.linalg.norm(v) - 1) < 0.5:
-            return False
+        if np.any(self.b):
+            cos = (self.b @ v) / (np.linalg.norm(self.b) * np.linalg.norm(v))
+            if abs(cos) > 0.9 and abs(np.linalg.norm(v) - 1) < 0.5:
+                return False
         self.b = v / (v @ v)
         return True
 
@@ -997,7 +1032,8 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
                    boundary: Mapping | None = None, options: CurveOptions | None = None,
                    direction: int = +1,
                    callback: Callable[[Curve], None] | None = None,
-                   at: Mapping[str, Sequence[float]] | None = None) -> Curve:
+                   at: Mapping[str, Sequence[float]] | None = None,
+                   curve: Curve | None = None) -> Curve:
     """Continue a codimension-one point of a gait in two parameters.
 
     Parameters
@@ -1028,6 +1064,10 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
     at
         ``{name: values}`` for ``param`` and/or ``param2``: the curve places a point
         (and a ``user`` special point) at each value it passes.
+    curve
+        Resume this curve (same kind, parameters and boundary): ``start`` is (a
+        re-solve of) its last point, which it replaces; the curve goes on in its
+        direction of travel, up to ``options.max_points`` points in all.
 
     Returns
     -------
@@ -1054,7 +1094,10 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
     if isinstance(direction, bool) or direction not in (1, -1):
         raise OptionError(f"continue_curve: direction = {direction!r} is invalid: must be "
                           "+1 or -1")
-    run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback, at)
+    if curve is not None and not isinstance(curve, Curve):
+        raise OptionError(f"continue_curve: curve must be a Curve, got {type(curve).__name__}")
+    run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback, at,
+               curve=curve, resume=curve is not None)
     changes = 0
     t0 = time.perf_counter()
     with signals.converting():
