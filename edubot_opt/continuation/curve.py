@@ -249,7 +249,8 @@ def _sequence_rows(bvp, w, pm, boundary: dict):
     """``(aux, rows, x(t*))`` of a sequence boundary (``x(t*)`` ``None`` for a duration).
 
     ``duration``: ``T_j = 0``; ``graze``: ``h(x(t*)) = 0`` and ``dh/dt = 0`` with
-    ``x(t*)`` the flow of segment ``j`` from its start (at the BVP's step size).
+    ``x(t*)`` the RK flow of segment ``j`` from its start, in as many steps as the
+    BVP takes over the whole segment (so at most the BVP's step size).
     """
     sys_, L = bvp.system, bvp.layout
     j = int(boundary["segment"])
@@ -343,7 +344,6 @@ class _System:
         if hasattr(self, "_xs"):
             self.graze_state = ca.Function("graze_state", [X, P], [self._xs])
         self.nb = b.shape[0]
-        self.P_sym = P
 
     # ---------------------------------------------------------------- pieces
     def split(self, X):
