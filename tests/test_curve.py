@@ -292,9 +292,10 @@ def _check_against_one_parameter(P, solver, pt):
     assert start.success, start.message
     b1 = continue_gait(start, "k1", to=pt.param - 3.0)
     (sp,) = [s for s in b1.special_points if s.type == "period_doubling"]
-    # the branch brackets the PD to locate_tol = 1e-8 in k1; the curve point solves
-    # (J + I) v = 0 to 1e-12, i.e. k1 to 1e-12 / |d m / d k1| (about 1e-3 per unit k1):
-    # 1e-7 is the tolerance, with margin (measured 4e-11 .. 8e-11)
+    # the branch brackets the PD to locate_tol = 1e-8 in k1, and the curve point solves
+    # (J + I) v = 0 to 1e-12 (k1 off by that over the critical multiplier's rate in k1);
+    # both use the same BVP and J, so 1e-7 (the tolerance) holds with margin
+    # (measured 4e-11 .. 8e-11 in the benchmark's 15 gammas)
     assert abs(sp.param - pt.param) <= 1e-7
 
 
