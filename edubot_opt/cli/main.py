@@ -56,6 +56,7 @@ COMMAND_MODULES = {
     "simulate": "edubot_opt.cli.simulate",
     "fixed-point": "edubot_opt.cli.fixed_point",
     "continue": "edubot_opt.cli.continue_",
+    "curve": "edubot_opt.cli.curve",
     "diagram": "edubot_opt.cli.diagram",
     "figures": "edubot_opt.cli.figures",
     "sweep": "edubot_opt.cli.sweep",

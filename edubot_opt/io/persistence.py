@@ -64,6 +64,13 @@ from edubot_opt.continuation import (
     SpecialPoint,
     continue_gait,
 )
+from edubot_opt.continuation.curve import (
+    Curve,
+    CurveKind,
+    CurveOptions,
+    CurvePoint,
+    continue_curve,
+)
 from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.core.files import write_atomic
 from edubot_opt.core.jsonio import multiplier_record
@@ -76,13 +83,23 @@ __all__ = [
     "SCHEMA", "SCHEMA_VERSION", "register_model_factory", "model_from_info", "branch_document",
     "branch_from_document", "save_branch", "load_branch", "resume_branch", "encode_value",
     "decode_value", "payload_digest", "reject_constant", "read_document",
-    "check_document",
+    "check_document", "CURVE_SCHEMA", "CURVE_SCHEMA_VERSION", "curve_document",
+    "curve_from_document", "save_curve", "load_curve", "resume_curve",
 ]
 
 SCHEMA = "edubot_opt.branch"
 SCHEMA_VERSION = 1
 #: largest accepted difference between a re-solved resume point and the stored one
 RESUME_TOL = 1e-9
+#: schema of a two-parameter curve file (:func:`save_curve`): the branch format, each point
+#: with both parameters and its defining condition, and the curve's kind and boundary
+CURVE_SCHEMA = "edubot_opt.curve"
+CURVE_SCHEMA_VERSION = 1
+#: what each schema is and what reads it, for the message that refuses the other one
+_SCHEMA_READERS = {
+    SCHEMA: "a one-parameter branch (edubot-opt continue --out; load_branch)",
+    CURVE_SCHEMA: "a two-parameter curve (edubot-opt curve --out; load_curve)",
+}
 
 
 
@@ -169,6 +186,9 @@ def _point_doc(p: BranchPoint) -> dict:
         "nodes": [int(k) for k in p.nodes],
         "w": None if p.w is None else np.asarray(p.w, float),
         "tangent": None if p.tangent is None else np.asarray(p.tangent, float),
+        # a curve point also carries the second parameter and its defining condition
+        **({"param2": float(p.param2), "condition": dict(p.condition)}
+           if isinstance(p, CurvePoint) else {}),
     }
 
 
@@ -243,6 +263,18 @@ def _payload(branch: Branch, system: HybridSystem | None) -> dict:
         # written before partners were stored have none
         "partners": [_payload(b, system) for b in branch.partners],
     }
+    if isinstance(branch, Curve):
+        kind = branch.kind
+        bounds = getattr(branch, "bounds", None)
+        if bounds is None:
+            bounds = branch.stored.get("bounds")
+        payload.update({
+            "kind": kind.value if isinstance(kind, CurveKind) else str(kind),
+            "param2": branch.param2,
+            "boundary": dict(branch.boundary or {}),
+            "bounds": None if bounds is None else
+            {str(k): [float(v[0]), float(v[1])] for k, v in dict(bounds).items()},
+        })
     return payload
 
 
@@ -350,7 +382,7 @@ class _Reader:
             raise self.error(f"{where}.status", f"{v!r} is not one of "
                              f"{[s.value for s in BranchStatus]}") from None
 
-    def point(self, d, where: str, nx: int | None) -> BranchPoint:
+    def point(self, d, where: str, nx: int | None, curve: bool = False) -> BranchPoint:
         if not isinstance(d, dict):
             raise self.error(where, "expected an object")
         mult = self.get(d, "multipliers", where)
@@ -371,7 +403,12 @@ class _Reader:
         measures = self.obj(d, "measures", where)
         for k in measures:
             self.num(measures, k, f"{where}.measures")
-        return BranchPoint(
+        extra = {}
+        if curve:
+            extra = {"param2": self.num(d, "param2", where),
+                     "condition": self.obj(d, "condition", where)}
+        return (CurvePoint if curve else BranchPoint)(
+            **extra,
             param=self.num(d, "param", where),
             sequence=tuple(self.strings(d, "sequence", where)),
             z0=z0,
@@ -404,8 +441,10 @@ def check_document(doc, source: str, schema: str = SCHEMA, version: int = SCHEMA
                                f"a {type(doc).__name__}, not an object)")
     got = doc.get("schema")
     if got != schema:
+        known = _SCHEMA_READERS.get(got) if isinstance(got, str) else None
+        hint = f"; it holds {known}" if known else ""
         raise PersistenceError(f"{source}: not an edubot_opt {what} file (schema {got!r}, "
-                               f"expected {schema!r})")
+                               f"expected {schema!r}){hint}")
     stored = doc.get("schema_version")
     if isinstance(stored, bool) or not isinstance(stored, int):
         raise PersistenceError(f"{source}: schema_version {stored!r} is not an integer")
@@ -429,8 +468,9 @@ def check_document(doc, source: str, schema: str = SCHEMA, version: int = SCHEMA
     return payload
 
 
-def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
-    """The branch of a checked, still encoded payload (``w``: its place, for messages)."""
+def _branch_from_payload(raw: dict, source: str, w: str, curve: bool = False) -> Branch:
+    """The branch (``curve``: the :class:`Curve`) of a checked, still encoded payload
+    (``w``: its place, for messages)."""
     if not isinstance(raw, dict):
         raise PersistenceError(f"{source}: {w}: expected an object")
     payload = decode_value(raw)
@@ -447,7 +487,7 @@ def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
     pts = r.get(payload, "points", w)
     if not isinstance(pts, list):
         raise r.error(f"{w}.points", "expected a list")
-    points = [r.point(p, f"{w}.points[{i}]", nx) for i, p in enumerate(pts)]
+    points = [r.point(p, f"{w}.points[{i}]", nx, curve) for i, p in enumerate(pts)]
     sps = r.get(payload, "special_points", w)
     if not isinstance(sps, list):
         raise r.error(f"{w}.special_points", "expected a list")
@@ -461,14 +501,33 @@ def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
             pt = points[idx]
         else:
             pd = r.get(s, "point", where)
-            pt = None if pd is None else r.point(pd, f"{where}.point", nx)
+            pt = None if pd is None else r.point(pd, f"{where}.point", nx, curve)
         specials.append(SpecialPoint(r.text(s, "type", where), r.num(s, "param", where), pt,
                                      r.obj(s, "info", where)))
-    branch = Branch(
+    extra: dict = {}
+    bounds = None
+    if curve:
+        kind = r.text(payload, "kind", w)
+        try:
+            extra["kind"] = CurveKind(kind)
+        except ValueError:
+            raise r.error(f"{w}.kind", f"{kind!r} is not one of "
+                          f"{[k.value for k in CurveKind]}") from None
+        extra["param2"] = r.text(payload, "param2", w)
+        extra["boundary"] = r.obj(payload, "boundary", w)
+        bounds = r.obj(payload, "bounds", w, optional=True)
+        for k, v in (bounds or {}).items():
+            if not (isinstance(v, list) and len(v) == 2 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+                raise r.error(f"{w}.bounds.{k}", f"expected [low, high], got {v!r}")
+        bounds = None if bounds is None else {k: (float(v[0]), float(v[1]))
+                                              for k, v in bounds.items()}
+    branch = (Curve if curve else Branch)(
+        **extra,
         model=r.text(model, "name", f"{w}.model"),
         param=r.text(payload, "param", w),
         params={k: float(v) for k, v in params.items()},
-        options=r.options(payload, "options", w, ContinuationOptions),
+        options=r.options(payload, "options", w, CurveOptions if curve else ContinuationOptions),
         points=points,
         special_points=specials,
         status=r.status(payload, w),
@@ -486,6 +545,10 @@ def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
     # validate the stored solver settings now rather than at resume time
     r.options(payload, "transcription_options", w, TranscriptionOptions, optional=True)
     r.options(payload, "solve_options", w, SolveOptions, optional=True)
+    if curve:
+        context["bounds"] = bounds
+        if "bounds" in {f.name for f in fields(Curve)}:
+            branch.bounds = bounds
     branch.stored = context
     partners = payload.get("partners", [])
     if not isinstance(partners, list):
@@ -518,6 +581,49 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
     return _branch_from_payload(check_document(doc, source), source, "payload")
 
 
+def curve_document(curve: Curve, system: HybridSystem | None = None) -> dict:
+    """The JSON document (schema ``edubot_opt.curve``, version, checksum, payload) of ``curve``.
+
+    The payload is that of :func:`branch_document` with, in addition, the curve's
+    ``kind``, ``param2``, ``boundary`` (the event-sequence boundary it follows, if
+    any) and ``bounds``, and every point's ``param2`` and ``condition``.
+
+    Parameters
+    ----------
+    curve
+        A curve from :func:`~edubot_opt.continuation.curve.continue_curve` or
+        :func:`load_curve`.
+    system
+        The model, when no point of the curve carries a solution.
+    """
+    from edubot_opt import __version__
+
+    if not isinstance(curve, Curve):
+        raise PersistenceError(f"curve_document needs a Curve, got a {type(curve).__name__} "
+                               "(a one-parameter branch is saved with save_branch)")
+    payload = encode_value(_payload(curve, system), "curve")
+    return {
+        "schema": CURVE_SCHEMA,
+        "schema_version": CURVE_SCHEMA_VERSION,
+        "written_by": {"package": "edubot_opt", "version": __version__},
+        "sha256": payload_digest(payload),
+        "payload": payload,
+    }
+
+
+def curve_from_document(doc, source: str = "<document>") -> Curve:
+    """Rebuild a :class:`~edubot_opt.continuation.curve.Curve` from its parsed document.
+
+    Raises
+    ------
+    PersistenceError
+        Wrong schema (a branch file names itself) or version, checksum mismatch,
+        missing or malformed keys.
+    """
+    raw = check_document(doc, source, CURVE_SCHEMA, CURVE_SCHEMA_VERSION, "curve")
+    return _branch_from_payload(raw, source, "payload", curve=True)
+
+
 # ------------------------------------------------------------- save / load
 def save_branch(branch: Branch, path: str | os.PathLike, system: HybridSystem | None = None
                 ) -> Path:
@@ -542,9 +648,35 @@ def save_branch(branch: Branch, path: str | os.PathLike, system: HybridSystem | 
     pathlib.Path
         The written file.
     """
-    path = Path(path)
-    doc = branch_document(branch, system)
+    if isinstance(branch, Curve):
+        raise PersistenceError("save_branch got a two-parameter Curve; save it with save_curve")
+    return _write_document(branch_document(branch, system), Path(path))
 
+
+def save_curve(curve: Curve, path: str | os.PathLike, system: HybridSystem | None = None
+               ) -> Path:
+    """Write ``curve`` to ``path`` atomically (as :func:`save_branch` writes a branch).
+
+    Parameters
+    ----------
+    curve
+        The curve to save (:func:`curve_document` gives the format).
+    path
+        Target file (conventionally ``*.json``).
+    system
+        The model, needed only when no point carries a solution and the curve
+        was not loaded from a file.
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+    """
+    return _write_document(curve_document(curve, system), Path(path))
+
+
+def _write_document(doc: dict, path: Path) -> Path:
+    """Write ``doc`` as strict JSON to ``path`` atomically and durably."""
     def dump(fh):
         json.dump(doc, fh, indent=1, ensure_ascii=True, allow_nan=False)
         fh.write("\n")
@@ -587,6 +719,25 @@ def load_branch(path: str | os.PathLike) -> Branch:
         names the file and what is wrong.
     """
     return branch_from_document(read_document(path, "branch"), str(path))
+
+
+def load_curve(path: str | os.PathLike) -> Curve:
+    """Read a curve saved by :func:`save_curve`.
+
+    Returns
+    -------
+    Curve
+        Points (:class:`~edubot_opt.continuation.curve.CurvePoint`, with
+        ``solution=None``) and special points rebuilt; the model description,
+        solver settings and bounds are kept for :func:`save_curve` and
+        :func:`resume_curve`.
+
+    Raises
+    ------
+    PersistenceError
+        As :func:`load_branch`; a branch file is refused with a message that says so.
+    """
+    return curve_from_document(read_document(path, "curve"), str(path))
 
 
 def read_document(path: str | os.PathLike, what: str):
@@ -634,6 +785,8 @@ def _resume_solution(branch: Branch, ctx: dict, source: str):
         energy = last.param
     else:
         params[branch.param] = last.param
+    if isinstance(branch, Curve):  # a curve point moves both parameters
+        params[branch.param2] = last.param2
     sol = solver.solve(system.param_vector(params), last.w, energy=energy)
     if not sol.success:
         raise PersistenceError(f"{source}: the last point ({branch.param} = {last.param!r}) "
@@ -714,3 +867,114 @@ def resume_branch(
     branch.status, branch.message = BranchStatus.RUNNING, ""
     return continue_gait(sol, branch.param, to=target, options=run, progress=progress,
                          branch=branch, on_point=on_point)
+
+
+# ------------------------------------------------------------- resume a curve
+class _Backwards(Exception):
+    """Raised from the resume callback when the continued curve turns back on itself."""
+
+
+def _curve_step(curve: Curve, a: CurvePoint, b: CurvePoint) -> np.ndarray:
+    """The step ``a -> b`` in both parameters, each scaled by its start value."""
+    p0 = curve.points[0]
+    scale = np.maximum(np.abs([p0.param, p0.param2]), 1e-12)
+    return np.array([b.param - a.param, b.param2 - a.param2]) / scale
+
+
+def _merged(curve: Curve, new: Curve) -> Curve:
+    """``curve`` followed by the points of ``new`` after its first (the resumed point)."""
+    start = new.points[0] if new.points else None
+    specials = list(curve.special_points)
+    last = curve.points[-1]
+    # the old end marker is no longer the end of the curve
+    while specials and specials[-1].type == "end" and specials[-1].point is last:
+        specials.pop()
+    specials += [s for s in new.special_points if start is None or s.point is not start]
+    return replace(curve, points=curve.points + new.points[1:], special_points=specials,
+                   status=new.status, message=new.message, options=new.options)
+
+
+def resume_curve(
+    path_or_curve: str | os.PathLike | Curve,
+    options: CurveOptions | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    callback: Callable[[Curve], None] | None = None,
+) -> Curve:
+    """Continue a saved (or loaded) two-parameter curve from its last point.
+
+    The model and the gait BVP of the last point are rebuilt and re-solved from
+    the stored decision vector (it must reproduce the stored touchdown state to
+    ``RESUME_TOL``), then :func:`~edubot_opt.continuation.curve.continue_curve`
+    goes on from it in the direction of travel: the first new step is compared
+    with the last stored one, and a curve that turns back is continued the
+    other way instead.
+
+    Parameters
+    ----------
+    path_or_curve
+        A curve file, or a curve (loaded or fresh).
+    options
+        :class:`~edubot_opt.continuation.curve.CurveOptions`; by default the
+        stored ones. ``max_points`` counts the stored points.
+    bounds
+        ``{name: (low, high)}`` of the parameters; by default the stored bounds.
+    callback
+        Called with the whole curve (stored and new points) after every new point.
+
+    Returns
+    -------
+    Curve
+        A new curve object: the stored points, then the new ones, with the new
+        special points, status and message.
+
+    Raises
+    ------
+    PersistenceError
+        The file is invalid, the model cannot be rebuilt, or the last point does
+        not re-solve to the stored one.
+    """
+    if isinstance(path_or_curve, Curve):
+        curve, source = path_or_curve, f"curve of {path_or_curve.model}"
+    else:
+        curve, source = load_curve(path_or_curve), str(path_or_curve)
+    if not curve.points:
+        raise PersistenceError(f"{source}: the curve has no points to resume from")
+    last = curve.points[-1]
+    sol = last.solution
+    if sol is None:
+        sol = _resume_solution(curve, _context(curve, None), source)
+        last.solution = sol
+    opt = options or curve.options
+    if bounds is None:
+        bounds = getattr(curve, "bounds", None) or curve.stored.get("bounds")
+    left = opt.max_points - len(curve.points) + 1  # the resumed point is computed again
+    if left < 2:
+        done = replace(curve, options=opt)
+        done.status = BranchStatus.MAX_POINTS
+        done.message = f"{len(curve.points)} points (max_points = {opt.max_points})"
+        return done
+    run_opt = replace(opt, max_points=left)
+    travel = _curve_step(curve, curve.points[-2], last) if len(curve.points) >= 2 else None
+
+    def run(direction: int) -> Curve:
+        checked = [travel is None]
+
+        def step(new: Curve) -> None:
+            if not checked[0] and len(new.points) >= 2:
+                checked[0] = True
+                if float(np.dot(_curve_step(curve, new.points[0], new.points[1]), travel)) < 0:
+                    raise _Backwards
+            if callback is not None:
+                callback(_merged(curve, new))
+
+        return continue_curve(sol, curve.kind, curve.param, curve.param2, bounds=bounds,
+                              boundary=dict(curve.boundary) or None, options=run_opt,
+                              direction=direction, callback=step)
+
+    try:
+        new = run(+1)
+    except _Backwards:
+        new = run(-1)
+    merged = _merged(curve, new)
+    merged.options = opt
+    return merged
