@@ -150,6 +150,9 @@ def add_parser(sub) -> None:
     cp.add_argument("--to", dest="bounds", action="append", default=[], type=_bounds_item,
                     metavar="NAME=LO:HI",
                     help="stop where NAME (--param or --param2) leaves [LO, HI] (repeatable)")
+    cp.add_argument("--direction", type=int, choices=(1, -1), default=1, metavar="+1|-1",
+                    help="start with --param2 increasing (+1, default) or decreasing (-1); "
+                    "--param where the curve is parallel to its axis")
     cp.add_argument("--max-points", type=positive_int, default=200, metavar="N",
                     help="largest number of curve points, the start included (default 200); "
                     "with --resume the points already in --out count")
@@ -229,8 +232,8 @@ def _boundary(args) -> dict | None:
     if args.segment is None:
         return None
     if args.guard is None:
-        return {"cause": "duration", "segment": args.segment, "guard": None}
-    return {"cause": "guard", "segment": args.segment, "guard": args.guard}
+        return {"boundary": "duration", "segment": args.segment}
+    return {"boundary": "graze", "segment": args.segment, "guard": args.guard}
 
 
 def _load_start_branch(path: str, setup: ModelSetup, kind: str, index: int,
@@ -347,12 +350,22 @@ def _search(setup: ModelSetup, gait: str, param: str, kind: str, bounds: dict | 
                   f"{mu0:.10g} ({'; '.join(tried)})")
 
 
-def _special_boundary(sp) -> dict | None:
-    """The boundary a sequence-change special point names (cause, segment, guard)."""
+def _special_boundary(sp) -> dict:
+    """The boundary of ``continue_curve`` that a sequence-change special point names.
+
+    Its ``info`` names the failed check: ``cause`` ``duration`` (segment ``segment``
+    shrinks to zero: two events meet) or ``guard`` / ``early_event`` (the unscheduled
+    ``guard`` grazes in segment ``segment``).
+    """
     info = sp.info or {}
-    if "cause" not in info:
-        return None
-    return {k: info.get(k) for k in ("cause", "segment", "guard")}
+    cause, seg, guard = info.get("cause"), info.get("segment"), info.get("guard")
+    if cause == "duration" and seg is not None:
+        return {"boundary": "duration", "segment": int(seg)}
+    if cause in ("guard", "early_event") and seg is not None and guard is not None:
+        return {"boundary": "graze", "segment": int(seg), "guard": str(guard)}
+    raise OptionError(f"the sequence change at {sp.param:.10g} is caused by {cause!r} "
+                      f"(segment {seg}, guard {guard}), which is not a boundary a curve "
+                      "follows (a zero duration or a grazing guard); give --segment [--guard]")
 
 
 # ------------------------------------------------------------------ output
@@ -517,6 +530,11 @@ def cmd_curve(args: argparse.Namespace) -> int:
     if args.from_branch is not None:
         start_branch, start_sp = _load_start_branch(args.from_branch, setup, kind,
                                                     args.index or 0, param, param2)
+        if start_sp.point is None:
+            raise OptionError(f"--from-branch {args.from_branch!r}: its {start_sp.type} point "
+                              f"at {start_branch.param} = {start_sp.param:.10g} stores no orbit")
+        if kind == "sequence" and boundary is None:
+            boundary = _special_boundary(start_sp)
     if args.out is not None:
         check_output(args.out, "--out", create=args.mkdir, kinds=_OUT_KINDS, what="curve file")
     if args.map is not None and args.plot is None:
@@ -576,7 +594,12 @@ def cmd_curve(args: argparse.Namespace) -> int:
                 from edubot_opt.continuation.curve import continue_curve, curve_start
 
                 if start_branch is not None:
+                    from edubot_opt.io.persistence import point_solution
+
                     branch, sp = start_branch, start_sp
+                    # a branch read from a file carries no solutions: the point is solved
+                    # again from its stored unknowns (and must reproduce its state)
+                    point_solution(branch, sp.point, args.from_branch)
                     index = args.index or 0
                     why = (f"{sp.type} point {index} of {args.from_branch} ({branch.param} = "
                            f"{sp.param:.10g})")
@@ -598,7 +621,8 @@ def cmd_curve(args: argparse.Namespace) -> int:
                          "special_point": {"type": sp.type, "param": sp.param,
                                            "branch_param": branch.param}}
                 curve = continue_curve(sol, kind, param, param2, bounds=bounds,
-                                       boundary=boundary, options=options, callback=callback)
+                                       boundary=boundary, options=options,
+                                       direction=args.direction, callback=callback)
     except KeyboardInterrupt as exc:
         if args.out is not None and "curve" in holder:
             c = holder["curve"]
@@ -628,8 +652,9 @@ def cmd_curve(args: argparse.Namespace) -> int:
 
         label = f"{_TYPE_NAMES[kind]} curve ({len(curve.points)} points, {curve.status})"
         try:
-            figures = [str(p) for p in save_curve_figure(curve, args.plot, labels=[label],
-                                                         sweep=sweep)]
+            figures = [str(p) for p in save_curve_figure(
+                curve, args.plot, labels=[label], sweep=sweep,
+                units={p.name: p.unit for p in setup.system.parameters})]
         except OSError as exc:
             problems.append(f"cannot write --plot figures {args.plot}_curve: {exc}")
     if args.json:

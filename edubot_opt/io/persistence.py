@@ -84,7 +84,7 @@ __all__ = [
     "branch_from_document", "save_branch", "load_branch", "resume_branch", "encode_value",
     "decode_value", "payload_digest", "reject_constant", "read_document",
     "check_document", "CURVE_SCHEMA", "CURVE_SCHEMA_VERSION", "curve_document",
-    "curve_from_document", "save_curve", "load_curve", "resume_curve",
+    "curve_from_document", "save_curve", "load_curve", "resume_curve", "point_solution",
 ]
 
 SCHEMA = "edubot_opt.branch"
@@ -265,15 +265,14 @@ def _payload(branch: Branch, system: HybridSystem | None) -> dict:
     }
     if isinstance(branch, Curve):
         kind = branch.kind
-        bounds = getattr(branch, "bounds", None)
-        if bounds is None:
-            bounds = branch.stored.get("bounds")
+        bounds = branch.bounds or branch.stored.get("bounds")
         payload.update({
             "kind": kind.value if isinstance(kind, CurveKind) else str(kind),
             "param2": branch.param2,
             "boundary": dict(branch.boundary or {}),
             "bounds": None if bounds is None else
             {str(k): [float(v[0]), float(v[1])] for k, v in dict(bounds).items()},
+            "elapsed": float(branch.elapsed),
         })
     return payload
 
@@ -520,8 +519,9 @@ def _branch_from_payload(raw: dict, source: str, w: str, curve: bool = False) ->
             if not (isinstance(v, list) and len(v) == 2 and all(
                     isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
                 raise r.error(f"{w}.bounds.{k}", f"expected [low, high], got {v!r}")
-        bounds = None if bounds is None else {k: (float(v[0]), float(v[1]))
-                                              for k, v in bounds.items()}
+        bounds = {k: (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
+        extra["bounds"] = bounds
+        extra["elapsed"] = r.num(payload, "elapsed", w)
     branch = (Curve if curve else Branch)(
         **extra,
         model=r.text(model, "name", f"{w}.model"),
@@ -547,8 +547,6 @@ def _branch_from_payload(raw: dict, source: str, w: str, curve: bool = False) ->
     r.options(payload, "solve_options", w, SolveOptions, optional=True)
     if curve:
         context["bounds"] = bounds
-        if "bounds" in {f.name for f in fields(Curve)}:
-            branch.bounds = bounds
     branch.stored = context
     partners = payload.get("partners", [])
     if not isinstance(partners, list):
@@ -761,11 +759,13 @@ def read_document(path: str | os.PathLike, what: str):
 
 
 # ------------------------------------------------------------------ resume
-def _resume_solution(branch: Branch, ctx: dict, source: str):
-    last = branch.points[-1]
+def _resume_solution(branch: Branch, ctx: dict, source: str, point: BranchPoint | None = None,
+                     what: str = "the last point"):
+    """Re-solve ``point`` (default the last) of a loaded branch or curve from its stored ``w``."""
+    last = branch.points[-1] if point is None else point
     if last.w is None:
-        raise PersistenceError(f"{source}: the last point stores no decision vector w, so the "
-                               "branch cannot be resumed")
+        raise PersistenceError(f"{source}: {what} stores no decision vector w, so it cannot "
+                               "be solved again")
     model = decode_value(ctx["model"])
     system = model_from_info(model.get("info", {}), name=branch.model)
     if list(system.parameter_names) != list(model.get("parameter_names", [])):
@@ -785,17 +785,49 @@ def _resume_solution(branch: Branch, ctx: dict, source: str):
         energy = last.param
     else:
         params[branch.param] = last.param
-    if isinstance(branch, Curve):  # a curve point moves both parameters
+    w = last.w
+    if isinstance(last, CurvePoint):
+        # a curve point moves both parameters, and its w holds the gait BVP's unknowns
+        # followed by the curve's own (eigenvector, parameters)
         params[branch.param2] = last.param2
-    sol = solver.solve(system.param_vector(params), last.w, energy=energy)
+        w = w[: solver.bvp.layout.size]
+    sol = solver.solve(system.param_vector(params), w, energy=energy)
     if not sol.success:
-        raise PersistenceError(f"{source}: the last point ({branch.param} = {last.param!r}) "
+        raise PersistenceError(f"{source}: {what} ({branch.param} = {last.param!r}) "
                                f"does not re-solve: {sol.message}")
     dz = float(np.max(np.abs(sol.z0 - last.z0)))
     if not dz < RESUME_TOL:
-        raise PersistenceError(f"{source}: the re-solved last point differs from the stored one "
+        raise PersistenceError(f"{source}: {what}, solved again, differs from the stored one "
                                f"(max |dz0| = {dz:.3g} >= {RESUME_TOL:g}); the model or solver "
                                "settings are not those the branch was computed with")
+    return sol
+
+
+def point_solution(branch: Branch, point: BranchPoint, source: str | None = None):
+    """The gait of a stored ``point`` of a loaded ``branch`` (or curve), solved again.
+
+    The model is rebuilt from the stored description and the point's BVP from
+    its sequence and shooting nodes; the solve starts from its stored decision
+    vector and must reproduce its touchdown state to ``RESUME_TOL`` (e.g. to
+    start a curve at a special point of a branch file:
+    :func:`~edubot_opt.continuation.curve.curve_start` needs solutions).
+
+    Returns
+    -------
+    GaitSolution
+        Also stored as ``point.solution``.
+
+    Raises
+    ------
+    PersistenceError
+        The model cannot be rebuilt, or the point does not re-solve to the stored one.
+    """
+    if point.solution is not None:
+        return point.solution
+    source = source or f"branch of {branch.model}"
+    sol = _resume_solution(branch, _context(branch, None), source, point,
+                           f"the point at {branch.param} = {point.param:.10g}")
+    point.solution = sol
     return sol
 
 
@@ -946,7 +978,7 @@ def resume_curve(
         last.solution = sol
     opt = options or curve.options
     if bounds is None:
-        bounds = getattr(curve, "bounds", None) or curve.stored.get("bounds")
+        bounds = curve.bounds or curve.stored.get("bounds")
     left = opt.max_points - len(curve.points) + 1  # the resumed point is computed again
     if left < 2:
         done = replace(curve, options=opt)
@@ -971,10 +1003,16 @@ def resume_curve(
                               boundary=dict(curve.boundary) or None, options=run_opt,
                               direction=direction, callback=step)
 
+    # continue_curve's direction is the sign of param2's change (of param's where param2
+    # stays); the check of the first step catches a curve that is parallel to neither
+    first = +1
+    if travel is not None:
+        first = -1 if (travel[1] if abs(travel[1]) > 1e-12 else travel[0]) < 0 else +1
     try:
-        new = run(+1)
+        new = run(first)
     except _Backwards:
-        new = run(-1)
+        new = run(-first)
     merged = _merged(curve, new)
     merged.options = opt
+    merged.elapsed = curve.elapsed + new.elapsed
     return merged

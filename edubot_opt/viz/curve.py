@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -80,7 +80,8 @@ def _special_xy(curve, sp, x: str) -> tuple[float, float] | None:
 
 
 def plot_curves(curves, labels: Sequence[str] | None = None, sweep=None, x: str | None = None,
-                y: str | None = None, ax: Axes | None = None) -> Figure:
+                y: str | None = None, ax: Axes | None = None,
+                units: Mapping[str, str] | None = None) -> Figure:
     """Curves in their parameter plane, over a sweep's stability map if one is given.
 
     Parameters
@@ -97,6 +98,9 @@ def plot_curves(curves, labels: Sequence[str] | None = None, sweep=None, x: str 
         ``param2``, or the sweep's order when a sweep is given).
     ax
         Axes to draw into (default: a new figure).
+    units
+        Units of the parameters for the axis labels without a sweep (a sweep's
+        own units label its axes).
 
     Returns
     -------
@@ -145,8 +149,9 @@ def plot_curves(curves, labels: Sequence[str] | None = None, sweep=None, x: str 
         else:
             fig = ax.figure
         handles = []
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
+        units = dict(units or {})
+        ax.set_xlabel(f"{x} [{units[x]}]" if units.get(x) else x)
+        ax.set_ylabel(f"{y} [{units[y]}]" if units.get(y) else y)
         ax.grid(True, alpha=0.3)
     seen: set[str] = set()
     used_colours: dict[str, int] = {}
@@ -179,8 +184,10 @@ def plot_curves(curves, labels: Sequence[str] | None = None, sweep=None, x: str 
     if sweep is not None:  # the map's frame, widened to show the whole of every curve
         allx = np.concatenate([_values(c, x, y)[0] for c in curves] + [np.array(ax.get_xlim())])
         ally = np.concatenate([_values(c, x, y)[1] for c in curves] + [np.array(ax.get_ylim())])
-        ax.set_xlim(float(np.nanmin(allx)), float(np.nanmax(allx)))
-        ax.set_ylim(float(np.nanmin(ally)), float(np.nanmax(ally)))
+        for v, setter in ((allx, ax.set_xlim), (ally, ax.set_ylim)):
+            lo, hi = float(np.nanmin(v)), float(np.nanmax(v))
+            pad = 0.02 * (hi - lo)  # the markers at the ends are not cut in half
+            setter(lo - pad, hi + pad)
     else:
         ax.set_title(f"Two-parameter curves: {curves[0].model}", fontsize=10)
         ax.margins(0.05)
@@ -193,7 +200,7 @@ def plot_curves(curves, labels: Sequence[str] | None = None, sweep=None, x: str 
 
 
 def save_curve_figure(curves, path_stem: str | os.PathLike, labels: Sequence[str] | None = None,
-                      sweep=None) -> list[Path]:
+                      sweep=None, units: Mapping[str, str] | None = None) -> list[Path]:
     """Write :func:`plot_curves` to ``STEM_curve.png`` and ``STEM_curve.pdf``; returns the paths."""
-    fig = plot_curves(curves, labels=labels, sweep=sweep)
+    fig = plot_curves(curves, labels=labels, sweep=sweep, units=units)
     return save_figure(fig, f"{path_stem}_curve")
