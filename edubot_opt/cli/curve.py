@@ -435,6 +435,10 @@ def _condition_text(cond: dict) -> str:
         parts.append(f"mult {m['re']:+.6f}{'' if not im else f'{im:+.6f}j'}")
     if isinstance(cond, dict) and cond.get("angle") is not None:
         parts.append(f"angle {cond['angle']:.6f}")
+    if isinstance(cond, dict) and cond.get("boundary") is not None and \
+            cond.get("value") is not None:
+        parts.append(f"{'duration' if cond['boundary'] == 'duration' else 'guard'} "
+                     f"{cond['value']:.3g}")
     return ", ".join(parts)
 
 
@@ -445,8 +449,9 @@ def _print_curve(setup: ModelSetup, curve, kind: str, start: dict, elapsed: floa
     print(f"curve   {_TYPE_NAMES[kind]} curve in ({p1}, {p2}); start: {start['message']}")
     if curve.boundary:
         b = curve.boundary
-        print(f"boundary cause {b.get('cause')}, segment {b.get('segment')}, guard "
-              f"{b.get('guard')}")
+        what = ("zero duration" if b.get("boundary") == "duration"
+                else f"guard {b.get('guard')} grazes")
+        print(f"boundary {what} in segment {b.get('segment')}")
     n = len(curve.points)
     shown = _thin(n)
     print(f"points ({n}{'' if len(shown) == n else f', {len(shown)} shown'}):")
@@ -599,7 +604,8 @@ def cmd_curve(args: argparse.Namespace) -> int:
                     branch, sp = start_branch, start_sp
                     # a branch read from a file carries no solutions: the point is solved
                     # again from its stored unknowns (and must reproduce its state)
-                    point_solution(branch, sp.point, args.from_branch)
+                    point_solution(branch, sp.point, args.from_branch,
+                                   admissible=sp.type != "sequence_change")
                     index = args.index or 0
                     why = (f"{sp.type} point {index} of {args.from_branch} ({branch.param} = "
                            f"{sp.param:.10g})")

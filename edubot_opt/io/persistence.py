@@ -760,8 +760,12 @@ def read_document(path: str | os.PathLike, what: str):
 
 # ------------------------------------------------------------------ resume
 def _resume_solution(branch: Branch, ctx: dict, source: str, point: BranchPoint | None = None,
-                     what: str = "the last point"):
-    """Re-solve ``point`` (default the last) of a loaded branch or curve from its stored ``w``."""
+                     what: str = "the last point", admissible: bool = True):
+    """Re-solve ``point`` (default the last) of a loaded branch or curve from its stored ``w``.
+
+    ``admissible=False`` accepts a converged orbit that fails the admissibility
+    check (a special point on a sequence boundary grazes it by construction).
+    """
     last = branch.points[-1] if point is None else point
     if last.w is None:
         raise PersistenceError(f"{source}: {what} stores no decision vector w, so it cannot "
@@ -792,7 +796,7 @@ def _resume_solution(branch: Branch, ctx: dict, source: str, point: BranchPoint 
         params[branch.param2] = last.param2
         w = w[: solver.bvp.layout.size]
     sol = solver.solve(system.param_vector(params), w, energy=energy)
-    if not sol.success:
+    if not (sol.success if admissible else sol.converged):
         raise PersistenceError(f"{source}: {what} ({branch.param} = {last.param!r}) "
                                f"does not re-solve: {sol.message}")
     dz = float(np.max(np.abs(sol.z0 - last.z0)))
@@ -803,14 +807,17 @@ def _resume_solution(branch: Branch, ctx: dict, source: str, point: BranchPoint 
     return sol
 
 
-def point_solution(branch: Branch, point: BranchPoint, source: str | None = None):
+def point_solution(branch: Branch, point: BranchPoint, source: str | None = None,
+                   admissible: bool = True):
     """The gait of a stored ``point`` of a loaded ``branch`` (or curve), solved again.
 
     The model is rebuilt from the stored description and the point's BVP from
     its sequence and shooting nodes; the solve starts from its stored decision
     vector and must reproduce its touchdown state to ``RESUME_TOL`` (e.g. to
     start a curve at a special point of a branch file:
-    :func:`~edubot_opt.continuation.curve.curve_start` needs solutions).
+    :func:`~edubot_opt.continuation.curve.curve_start` needs solutions). With
+    ``admissible=False`` a converged orbit that fails its admissibility check is
+    accepted (a sequence-change point lies on the boundary).
 
     Returns
     -------
@@ -826,7 +833,7 @@ def point_solution(branch: Branch, point: BranchPoint, source: str | None = None
         return point.solution
     source = source or f"branch of {branch.model}"
     sol = _resume_solution(branch, _context(branch, None), source, point,
-                           f"the point at {branch.param} = {point.param:.10g}")
+                           f"the point at {branch.param} = {point.param:.10g}", admissible)
     point.solution = sol
     return sol
 
