@@ -307,3 +307,13 @@ def test_special_boundary_of_each_cause():
             "boundary": "graze", "segment": 1, "guard": "TD1"}
     with pytest.raises(OptionError, match="'domain'.*--segment"):
         cli._special_boundary(sp(cause="domain", segment=0, guard=None))
+
+
+def test_help_lists_the_command_and_its_exit_codes(capsys):
+    code, out, _ = run(capsys, "curve", "--help")
+    assert code == 0
+    assert " ".join(cli.EXIT_CODES_TEXT.split()) in " ".join(out.split())
+    for option in ("--type", "--param2", "--from-branch", "--at", "--map", "--resume"):
+        assert option in out
+    code, out, _ = run(capsys, "--help")
+    assert code == 0 and "curve" in out and "two parameters" in " ".join(out.split())

@@ -54,6 +54,8 @@ _TYPE_NAMES = {"fold": "fold", "pd": "period-doubling", "ns": "Neimark-Sacker",
 CHECKPOINT_EVERY = 5
 #: default of --search-points: the one-parameter run of --at that looks for the start point
 SEARCH_POINTS = 200
+#: points of each way in the first round of the --at search (then 4 times more each round)
+_FIRST_ROUND = 10
 _TABLE_ROWS = 30
 #: the file kinds --out may replace: a curve file (or an empty file)
 _OUT_KINDS = (KIND_EMPTY, "json:edubot_opt.curve")
@@ -332,20 +334,43 @@ def _search(setup: ModelSetup, gait: str, param: str, kind: str, bounds: dict | 
         if any(s.type == want for s in branch.special_points):
             raise _Found
 
-    options = ContinuationOptions(max_points=points)
-    tried = []
-    # upwards first (to the upper bound, or without target), then down to the lower bound
-    for to in (hi, lo):
-        if to is not None and (to <= mu0 if to is hi else to >= mu0):
-            continue  # a bound on the other side of the start
-        holder.clear()
-        try:
-            branch = continue_gait(sol, param, to=to, options=options, on_point=on_point)
-        except _Found:
-            return holder["branch"], (f"the {gait} gait at {param} = {mu0:.10g} continued to "
-                                      f"its first {want} point")
-        tried.append(f"towards {param} = {to:.6g}: {branch.status}" if to is not None
-                     else f"upwards: {branch.status}")
+    # both ways at once, in rounds of growing length (each way's branch is extended, not
+    # recomputed), so that a point just below the start is not found only after the
+    # whole search upwards
+    targets = []
+    if hi is None or hi > mu0:
+        targets.append(hi)  # upwards: to the upper bound, or without a target
+    if lo < mu0:
+        targets.append(lo)
+    branches: dict = {}
+    open_ways = list(range(len(targets)))
+    n = min(_FIRST_ROUND, points)
+    while open_ways:
+        for k in list(open_ways):
+            to = targets[k]
+            b = branches.get(k)
+            holder.clear()
+            options = ContinuationOptions(max_points=n)
+            try:
+                if b is None:
+                    b = continue_gait(sol, param, to=to, options=options, on_point=on_point)
+                else:
+                    # the round's end marker is not the end of the branch
+                    if b.special_points and b.special_points[-1].type == "end":
+                        b.special_points.pop()
+                    b.status = "running"
+                    b = continue_gait(b.points[-1].solution, param, to=to, options=options,
+                                      branch=b, on_point=on_point)
+            except _Found:
+                return holder["branch"], (f"the {gait} gait at {param} = {mu0:.10g} continued "
+                                          f"to its first {want} point")
+            branches[k] = b
+            if b.status != "max_points" or n >= points:
+                open_ways.remove(k)
+        n = min(4 * n, points)
+    tried = [f"{'upwards' if to is None else f'towards {param} = {to:.6g}'}: "
+             f"{branches[k].status} after {len(branches[k].points)} points"
+             for k, to in enumerate(targets)]
     return None, (f"no {want} point on the {gait} gait's branch in {param} from "
                   f"{mu0:.10g} ({'; '.join(tried)})")
 
