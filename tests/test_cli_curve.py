@@ -87,6 +87,10 @@ def ball_branch(tmp_path_factory):
      ["--max-points", "integer >= 1"]),
     ([*BALL, "--param", "A", "--param2", "e", "--at", "A=0.3", "--direction", "2"],
      ["--direction", "invalid choice"]),
+    ([*BALL, "--param", "A", "--param2", "e", "--at", "A=0.3", "--values", "g=9,10"],
+     ["--values g=", "neither --param (A) nor --param2 (e)"]),
+    ([*BALL, "--param", "A", "--param2", "e", "--at", "A=0.3", "--values", "e=0.5,x"],
+     ["--values", "NAME=V1,V2"]),
 ])
 def test_usage_errors_are_one_line(capsys, argv, fragments):
     if argv[0] != "--type":
@@ -170,7 +174,7 @@ def test_pd_curve_from_a_branch_file_is_the_closed_form(capsys, tmp_path, ball_b
     code, out, err = run(capsys, "curve", "--type", "pd", *BALL, "--param", "A", "--param2",
                          "e", "--from-branch", str(ball_branch / "pd.json"), "--to",
                          "e=0.45:0.55", "--out", str(out_file), "--plot", str(tmp_path / "fig"),
-                         "--map", str(sweep), "--json")
+                         "--map", str(sweep), "--values", "e=0.52", "--json")
     assert code == EXIT_OK, err
     assert len(out.strip().splitlines()) == 1
     doc = json.loads(out)
@@ -190,7 +194,11 @@ def test_pd_curve_from_a_branch_file_is_the_closed_form(capsys, tmp_path, ball_b
     assert abs(pts[0]["param"] - doc["start"]["special_point"]["param"]) < 1e-8
     # it ends on the box: e = 0.55 (direction +1: e increasing)
     assert pts[-1]["param2"] == pytest.approx(0.55, abs=1e-12)
-    assert [s["type"] for s in doc["special_points"]][-1] == "end"
+    assert [s["type"] for s in doc["special_points"]] == ["user", "end"]
+    # --values: a point placed exactly on the requested e, on the closed form
+    user = doc["special_points"][0]
+    assert user["param2"] == pytest.approx(0.52, abs=1e-12)
+    assert abs(user["param"] - pd_amplitude({"e": 0.52})) < TOL
     assert doc["units"]["A"] == "m"
     assert sorted(os.path.basename(f) for f in doc["figures"]) == ["fig_curve.pdf",
                                                                    "fig_curve.png"]

@@ -105,6 +105,21 @@ def _at_item(text: str) -> tuple[str, str]:
     return name.strip(), value.strip()
 
 
+def _values_item(text: str) -> tuple[str, tuple[float, ...]]:
+    """``NAME=V1,V2,...`` with finite values."""
+    name, sep, rest = text.partition("=")
+    try:
+        if not (sep and name.strip() and rest.strip()):
+            raise ValueError
+        values = tuple(float(v) for v in rest.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=V1,V2,... (e.g. gamma=1.5,1.6), got "
+                                         f"{text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: the values must be finite numbers")
+    return name.strip(), values
+
+
 def add_parser(sub) -> None:
     """Register ``edubot-opt curve`` on the subparsers object ``sub``."""
     cp = sub.add_parser(
@@ -152,6 +167,11 @@ def add_parser(sub) -> None:
     cp.add_argument("--to", dest="bounds", action="append", default=[], type=_bounds_item,
                     metavar="NAME=LO:HI",
                     help="stop where NAME (--param or --param2) leaves [LO, HI] (repeatable)")
+    cp.add_argument("--values", dest="marks", action="append", default=[], type=_values_item,
+                    metavar="NAME=V1,V2,...",
+                    help="place a curve point (a 'user' special point) where NAME (--param or "
+                    "--param2) passes each value, e.g. to compare with one-parameter runs "
+                    "(repeatable)")
     cp.add_argument("--direction", type=int, choices=(1, -1), default=1, metavar="+1|-1",
                     help="start with --param2 increasing (+1, default) or decreasing (-1); "
                     "--param where the curve is parallel to its axis")
@@ -220,6 +240,18 @@ def _bounds(setup: ModelSetup, args, param: str, param2: str) -> dict | None:
         par.validate(lo)  # ParameterError (exit 2) names the valid range
         par.validate(hi)
         out[name] = (lo, hi)
+    return out or None
+
+
+def _marks(setup: ModelSetup, args, param: str, param2: str) -> dict | None:
+    out: dict[str, tuple[float, ...]] = {}
+    for name, values in args.marks:
+        if name not in (param, param2):
+            raise ParameterError(f"--values {name}=...: {name!r} is neither --param ({param}) "
+                                 f"nor --param2 ({param2})")
+        for v in values:
+            setup.system.parameter(name).validate(v)  # ParameterError names the valid range
+        out[name] = tuple(sorted(set(out.get(name, ()) + values)))
     return out or None
 
 
@@ -534,6 +566,7 @@ def cmd_curve(args: argparse.Namespace) -> int:
     param, param2 = _params(setup, args)
     bounds = _bounds(setup, args, param, param2)
     boundary = _boundary(args)
+    marks = _marks(setup, args, param, param2)
     if args.resume:
         if args.from_branch is not None or args.at is not None:
             raise OptionError("--resume continues the curve saved in --out from its last point; "
@@ -619,7 +652,7 @@ def cmd_curve(args: argparse.Namespace) -> int:
                 start = {"found": True, "how": "resume", "status": "resumed",
                          "message": f"resumed from {args.out} ({len(previous.points)} points)"}
                 curve = resume_curve(previous, options=options, bounds=bounds,
-                                     callback=callback)
+                                     callback=callback, at=marks)
             else:
                 from edubot_opt.continuation.curve import continue_curve, curve_start
 
@@ -653,7 +686,8 @@ def cmd_curve(args: argparse.Namespace) -> int:
                                            "branch_param": branch.param}}
                 curve = continue_curve(sol, kind, param, param2, bounds=bounds,
                                        boundary=boundary, options=options,
-                                       direction=args.direction, callback=callback)
+                                       direction=args.direction, callback=callback,
+                                       at=marks)
     except KeyboardInterrupt as exc:
         if args.out is not None and "curve" in holder:
             c = holder["curve"]

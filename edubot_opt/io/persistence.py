@@ -938,6 +938,7 @@ def resume_curve(
     options: CurveOptions | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     callback: Callable[[Curve], None] | None = None,
+    at: Mapping[str, tuple[float, ...]] | None = None,
 ) -> Curve:
     """Continue a saved (or loaded) two-parameter curve from its last point.
 
@@ -959,6 +960,9 @@ def resume_curve(
         ``{name: (low, high)}`` of the parameters; by default the stored bounds.
     callback
         Called with the whole curve (stored and new points) after every new point.
+    at
+        As in :func:`~edubot_opt.continuation.curve.continue_curve`: values of the
+        parameters at which the new part of the curve places points.
 
     Returns
     -------
@@ -1008,7 +1012,7 @@ def resume_curve(
 
         return continue_curve(sol, curve.kind, curve.param, curve.param2, bounds=bounds,
                               boundary=dict(curve.boundary) or None, options=run_opt,
-                              direction=direction, callback=step)
+                              direction=direction, callback=step, at=at)
 
     # continue_curve's direction is the sign of param2's change (of param's where param2
     # stays); the check of the first step catches a curve that is parallel to neither

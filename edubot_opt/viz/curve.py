@@ -44,6 +44,7 @@ CURVE_POINT_MARKERS: dict[str, tuple[str, str]] = {
     "resonance_1_4": ("v", "1:4 resonance"),
     "sequence_boundary": ("X", "meets an event-sequence boundary"),
     "end": ("o", "end of the curve"),
+    "user": ("*", "point at a requested value (--values)"),
 }
 
 
