@@ -237,6 +237,7 @@ def test_fold_curve_at_a_point_interrupted_and_resumed(capsys, tmp_path, monkeyp
     assert code == EXIT_OK, err
     doc = json.loads(out)
     assert doc["start"]["how"] == "resume" and doc["status"] == "max_points"
+    assert doc["message"] == "6 points (max_points = 6)"
     pts = doc["points"]
     assert len(pts) == 6
     # the stored points are kept as they were, and the curve goes on the same way (e falls)

@@ -1026,4 +1026,6 @@ def resume_curve(
     merged = _merged(curve, new)
     merged.options = opt
     merged.elapsed = curve.elapsed + new.elapsed
+    if merged.status is BranchStatus.MAX_POINTS:  # the run counted only its own points
+        merged.message = f"{len(merged.points)} points (max_points = {opt.max_points})"
     return merged
