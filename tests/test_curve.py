@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -87,6 +88,10 @@ def test_ball_fold_and_pd_curves_are_the_closed_forms(ball_branch, kind, closed,
                                    rtol=0, atol=1e-6 if kind == "fold" else 1e-9)
         assert pt.sequence == ("impact", "impact")
         assert pt.residual <= 1e-11
+        # w: the gait BVP's unknowns; x: the curve's (w, v, A / s_1, e / s_2), with its tangent
+        assert pt.w.shape == (start.bvp.layout.size,)
+        assert pt.x.shape == pt.tangent.shape == (start.bvp.layout.size + 2 + 2,)
+        np.testing.assert_array_equal(pt.x[: len(pt.w)], pt.w)
     # no multiplier of the ball's map reaches the other of +-1 (det J = e^2 < 1): no codim-2
     assert [s.type for s in c.special_points] == ["end"]
     json.loads(dumps(c.to_dict()))
@@ -152,6 +157,47 @@ def test_pd_curve_stops_where_it_meets_the_grazing_curve():
     # beyond, the ball hits the ceiling once per period: the re-posed word is offered
     assert {"how": "reorder", "word": ["impact", "ceiling", "impact"]} in sp.info[
         "reposed_words"]
+    # asked to re-pose, the curve tries it beyond the point; its BVP converges to an orbit
+    # that meets the ceiling descending (rate < 0, inadmissible), so the curve ends there
+    c2 = continue_curve(sol, "pd", "A", "e", direction=-1, bounds={"e": (0.05, 0.9)},
+                        options=CurveOptions(max_points=80, sequence_changes=True))
+    assert c2.status is BranchStatus.ENDED and len(c2.points) == len(c.points)
+    (sp2,) = c2.special_points
+    assert sp2.info["continued"] is False and sp2.info["new_sequence"] is None
+    (tried,) = sp2.info["tried"]
+    assert tried["word"] == ["impact", "ceiling", "impact"]
+    assert "against its direction" in tried["message"]
+
+
+def test_zero_duration_curve_and_where_the_pd_curve_meets_it():
+    """``mark`` fires T_0 = 1/2 + a + y after the tick: T_0 = 0 on a = sqrt(-b) - 1/2."""
+    m = planar_map_model("fold_flip", mark=True)
+    opt = CurveOptions(max_points=40, scale=(1.0, 1.0))
+    b = -0.25
+    sol = solve_gait(m, {"a": math.sqrt(-b) - 0.5 + 0.01, "b": b}, [0.0, -0.5],
+                     transcription=PERIODIC, sequence="tick mark tick")
+    assert sol.success, sol.message
+    c = continue_curve(sol, "sequence", "a", "b", boundary={"boundary": "duration", "segment": 0},
+                       bounds={"b": (-0.5, -0.01)}, options=opt)
+    assert c.status is BranchStatus.COMPLETED, c.message
+    assert len(c.points) >= 5 and c.points[0].param2 == b
+    for pt in c.points:
+        # the map is exact (the flow is s' = 1): the closed form to rounding (measured 1e-16)
+        assert abs(pt.param - (math.sqrt(-pt.param2) - 0.5)) <= CLOSED_TOL
+        assert abs(pt.durations[0]) <= 1e-12 and pt.condition["value"] == pt.durations[0]
+        assert pt.q0 == pytest.approx([0.0, -math.sqrt(-pt.param2)], abs=1e-12)
+    # the PD curve a = 0 runs into the boundary at b = -1/4: PD and T_0 = 0 solved together
+    sol = solve_gait(m, {"a": 0.0, "b": -0.04}, [0.0, -0.2], transcription=PERIODIC,
+                     sequence="tick mark tick")
+    assert sol.success, sol.message
+    c = continue_curve(sol, "pd", "a", "b", direction=-1, bounds={"b": (-0.5, 0.0)}, options=opt)
+    assert c.status is BranchStatus.ENDED, c.message
+    (sp,) = c.special_points
+    assert sp.type == "sequence_boundary" and sp.info["cause"] == "duration"
+    assert sp.info["exact"] is True and sp.info["segment"] == 0
+    assert sp.point.param2 == pytest.approx(-0.25, abs=1e-12)
+    assert abs(sp.param) <= 1e-12 and abs(sp.point.durations[0]) <= 1e-12
+    assert all(pt.param2 > -0.25 for pt in c.points)
 
 
 # ======================================================== codimension-two points
@@ -187,6 +233,25 @@ def test_fold_flip_on_the_pd_and_fold_curves_of_a_planar_map():
     assert abs(ff.point.param2) <= 1e-9
 
 
+def test_fold_curve_of_a_period_two_orbit():
+    """The 2-cycle x = +-sqrt(-a) of the flip map with y at its fold: J is the 2-fold map."""
+    m = planar_map_model("fold_flip")
+    sol = solve_gait(m, {"a": -0.25, "b": 0.0}, [0.5, 0.0], transcription=PERIODIC,
+                     sequence="tick tick tick")
+    assert sol.success and sol.half_strides == 2, sol.message
+    c = continue_curve(sol, "fold", "b", "a", bounds={"a": (-0.5, -0.05)},
+                       options=CurveOptions(max_points=40, scale=(1.0, 1.0)))
+    assert c.status is BranchStatus.COMPLETED, c.message
+    assert len(c.points) >= 5
+    for pt in c.points:
+        a = pt.param2
+        assert abs(pt.param) <= 1e-12  # the fold of y' = y + b + y^2 is b = 0 (y = 0)
+        assert pt.q0 == pytest.approx([math.sqrt(-a), 0.0], abs=1e-12)
+        # multipliers of the 2-fold map: f'(x)^2 = (2 a - 1)^2 in x, (1 + 2 y)^2 = 1 in y
+        assert sorted(pt.multipliers.real) == pytest.approx([1.0, (2 * a - 1) ** 2], abs=1e-10)
+    assert [s.type for s in c.special_points] == ["end"]
+
+
 def test_neimark_sacker_resonances_of_a_planar_map():
     m = planar_map_model("ns")
     sol = solve_gait(m, {"a": 0.0, "b": 0.9}, [0.0, 0.0], transcription=PERIODIC,
@@ -211,28 +276,52 @@ def test_neimark_sacker_resonances_of_a_planar_map():
 
 
 # ===================================================================== EduBot
-@pytest.mark.slow
-def test_edubot_pd_curve_agrees_with_one_parameter_continuation():
+@pytest.fixture(scope="module")
+def edubot_pd():
     sysm = edubot_model("damped")
     P = EDUBOT.resolve()
     sol = edubot_gait(sysm, {**P, "k1": 1190.0}, "dominant")
     br = continue_gait(sol, "k1", to=1200.0)
-    c = continue_curve(curve_start(br, "pd"), "pd", "k1", "gamma", bounds={"gamma": (1.4, 1.7)},
-                       options=CurveOptions(max_points=12))
-    assert len(c.points) >= 6, c.message
-    solver = sol.solver
-    n = solver.bvp.layout.size
-    for pt in (c.points[2], c.points[5]):
-        assert pt.condition["multiplier"]["re"] == pytest.approx(-1.0, abs=1e-9)
-        # an orbit 3 above the PD in k1 at the point's gamma, continued down across it
-        p = {**P, "k1": pt.param + 3.0, "gamma": pt.param2}
-        start = solver.solve(p, pt.w[:n])
-        assert start.success, start.message
-        b1 = continue_gait(start, "k1", to=pt.param - 3.0)
-        (sp,) = [s for s in b1.special_points if s.type == "period_doubling"]
-        # the branch brackets the PD to locate_tol = 1e-8 in k1; the curve point solves
-        # det-free (J + I) v = 0 to 1e-12, i.e. k1 to 1e-12 / |d m / d k1| (~1e-3 per unit)
-        assert abs(sp.param - pt.param) <= 1e-7
+    return P, sol.solver, curve_start(br, "pd")
+
+
+def _check_against_one_parameter(P, solver, pt):
+    assert pt.condition["multiplier"]["re"] == pytest.approx(-1.0, abs=1e-9)
+    # an orbit 3 above the PD in k1 at the point's gamma, continued down across it
+    start = solver.solve({**P, "k1": pt.param + 3.0, "gamma": pt.param2}, pt.w)
+    assert start.success, start.message
+    b1 = continue_gait(start, "k1", to=pt.param - 3.0)
+    (sp,) = [s for s in b1.special_points if s.type == "period_doubling"]
+    # the branch brackets the PD to locate_tol = 1e-8 in k1, and the curve point solves
+    # (J + I) v = 0 to 1e-12 (k1 off by that over the critical multiplier's rate in k1);
+    # both use the same BVP and J, so 1e-7 (the issue's tolerance) holds with margin
+    # (measured 4e-11 .. 8e-11 in the benchmark's 15 gammas)
+    assert abs(sp.param - pt.param) <= 1e-7
+
+
+def test_edubot_pd_curve_agrees_with_one_parameter_continuation(edubot_pd):
+    P, solver, start = edubot_pd
+    c = continue_curve(start, "pd", "k1", "gamma", bounds={"gamma": (1.4, 1.7)},
+                       options=CurveOptions(max_points=4))
+    assert c.status is BranchStatus.MAX_POINTS, c.message
+    assert c.points[0].param2 == pytest.approx(1.5, abs=1e-12)  # corrected at fixed gamma
+    _check_against_one_parameter(P, solver, c.points[2])
+
+
+@pytest.mark.slow
+def test_edubot_pd_curve_ends_where_leg_2_grazes_its_liftoff(edubot_pd):
+    P, solver, start = edubot_pd
+    c = continue_curve(start, "pd", "k1", "gamma", bounds={"gamma": (1.4, 1.7)})
+    assert c.status is BranchStatus.ENDED, c.message
+    # (the last points are within 3 in k1 of the grazing, where the start orbit is inadmissible)
+    _check_against_one_parameter(P, solver, c.points[len(c.points) // 2])
+    (sp,) = c.special_points
+    assert sp.type == "sequence_boundary" and sp.info["exact"] is True
+    assert sp.info["guard"] == "LO2" and sp.info["segment"] == 3
+    # PD and grazing solved together to 1e-12; the grazing point is admissible (margin 0)
+    assert sp.info["residual"] <= 1e-11
+    assert sp.point.param2 == pytest.approx(1.52025, abs=1e-4)  # measured 1.520247614
+    assert all(pt.param2 < sp.point.param2 for pt in c.points)
 
 
 # ================================================================== validation
@@ -257,3 +346,24 @@ def test_options_and_arguments_are_validated(ball_branch):
     # a gait far from any fold: the fold condition has no solution near it
     with pytest.raises(ModelError, match="could not be solved"):
         continue_curve(curve_start(ball_branch, "pd"), "fold", "A", "e")
+
+
+def test_a_curve_is_resumed_from_its_last_point(ball_branch):
+    start = curve_start(ball_branch, "pd")
+    opt = CurveOptions(max_points=12)
+    whole = continue_curve(start, "pd", "A", "e", options=opt)
+    part = continue_curve(start, "pd", "A", "e", options=replace(opt, max_points=6))
+    assert part.status is BranchStatus.MAX_POINTS and len(part.points) == 6
+    last = part.points[-1]
+    again = last.solution.solver.solve({**BB, "A": last.param, "e": last.param2}, last.w)
+    assert again.success, again.message
+    res = continue_curve(again, "pd", "A", "e", options=opt, curve=part)
+    assert res is part and len(res.points) == 12 and res.status is BranchStatus.MAX_POINTS
+    # the first points kept, then on along the same curve in the same direction (the step
+    # size restarts at options.ds, so the new points are others than the uninterrupted run's)
+    np.testing.assert_allclose(res.values[:6], whole.values[:6], rtol=0, atol=1e-12)
+    assert np.all(np.diff(res.values2) > 0)
+    for pt in res.points:
+        assert abs(pt.param - pd_amplitude({**BB, "e": pt.param2})) <= CLOSED_TOL
+    with pytest.raises(ModelError, match="resume"):
+        continue_curve(start, "pd", "A", "e", options=opt, curve=part)

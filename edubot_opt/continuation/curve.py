@@ -49,7 +49,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import casadi as ca
@@ -57,14 +57,20 @@ import numpy as np
 
 from edubot_opt.continuation.branch import Branch, BranchPoint, BranchStatus, SpecialPoint
 from edubot_opt.continuation.locate import secant_locate
-from edubot_opt.continuation.sequence import reposed_words
+from edubot_opt.continuation.sequence import reposed_words, reposings
 from edubot_opt.core import signals
 from edubot_opt.core.errors import ModelError, OptionError, ParameterError
 from edubot_opt.core.jsonio import multipliers_json, to_jsonable
 from edubot_opt.core.validate import check_choice, check_range
 from edubot_opt.orbit.floquet import _flow_jacobians, saltation_product
-from edubot_opt.orbit.solve import GaitSolution, GaitSolver, segment_margins
-from edubot_opt.orbit.transcription import flow_function
+from edubot_opt.orbit.solve import (
+    GaitSolution,
+    GaitSolver,
+    GaitStatus,
+    check_admissibility_fast,
+    segment_margins,
+)
+from edubot_opt.orbit.transcription import choose_nodes, flow_function
 
 __all__ = ["CurveKind", "CurveOptions", "CurvePoint", "Curve", "continue_curve", "curve_start",
            "SPECIAL_TYPES"]
@@ -88,6 +94,8 @@ SPECIAL_TYPES = {CurveKind.FOLD: "fold", CurveKind.PD: "period_doubling",
 
 #: boundary kinds of ``kind='sequence'``
 BOUNDARIES = ("duration", "graze")
+#: re-posed words tried beyond a sequence boundary
+MAX_REPOSINGS = 6
 
 
 @dataclass(frozen=True)
@@ -124,6 +132,16 @@ class CurveOptions:
         Locate codimension-two points by their test functions.
     monitor
         Check admissibility along the curve and stop at a sequence boundary.
+    sequence_changes
+        Beyond a sequence boundary, try the re-posed words (a BVP solve each, in
+        the old orbit split at the inserted events, then from the section state)
+        at the failed step's parameters, and go on in the first admissible one
+        that continues the old orbit (fold / pd / ns curves). Off by default: each
+        new word builds a BVP (about 10 s for EduBot), and the EduBot curves end
+        where no word continues (the attempts are kept in the special point's
+        ``tried``).
+    max_sequence_changes
+        Upper bound on re-posings along one curve.
     """
 
     ds: float = 0.02
@@ -140,6 +158,8 @@ class CurveOptions:
     full_check_every: int = 10
     detect: bool = True
     monitor: bool = True
+    sequence_changes: bool = False
+    max_sequence_changes: int = 4
 
     def __post_init__(self) -> None:
         o = "CurveOptions"
@@ -160,6 +180,7 @@ class CurveOptions:
             check_range(o, f"scale[{k}]", s, 0.0)
         object.__setattr__(self, "scale", tuple(float(s) for s in self.scale))
         check_range(o, "full_check_every", self.full_check_every, 0, integer=True)
+        check_range(o, "max_sequence_changes", self.max_sequence_changes, 0, integer=True)
 
 
 @dataclass
@@ -175,11 +196,15 @@ class CurvePoint(BranchPoint):
 
     param2: float = math.nan
     condition: dict = field(default_factory=dict)
+    #: the curve's unknowns ``(w, aux, param / s_1, param2 / s_2)`` (``tangent`` is
+    #: the curve's tangent in them); ``w`` is the gait BVP's decision vector alone
+    x: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         d = super().to_dict()
         d["param2"] = self.param2
         d["condition"] = to_jsonable(self.condition)
+        d["x"] = None if self.x is None else self.x.tolist()
         return d
 
 
@@ -192,7 +217,10 @@ class Curve(Branch):
     ``fold_ns``, ``flip_ns``, ``sequence_boundary``) and the ``end``;
     ``status`` a :class:`~edubot_opt.continuation.branch.BranchStatus`:
     ``completed`` (left the ``bounds`` box: the last point is on its edge),
-    ``max_points``, ``ended`` (stopped at a sequence boundary), ``stalled``.
+    ``max_points``, ``ended`` (stopped at a sequence boundary, or where a
+    parameter leaves its valid range), ``stalled`` (the step fell below
+    ``ds_min``). ``user`` special points are the values asked for with ``at``;
+    ``elapsed`` is the wall-clock time of the run (s).
     """
 
     kind: CurveKind = CurveKind.FOLD
@@ -200,6 +228,8 @@ class Curve(Branch):
     boundary: dict = field(default_factory=dict)
     bounds: dict = field(default_factory=dict)
     elapsed: float = 0.0
+    #: ``(s_1, s_2)``: the parameter scales of the arclength (and of ``CurvePoint.x``)
+    scale: tuple = ()
 
     @property
     def values2(self) -> np.ndarray:
@@ -210,7 +240,7 @@ class Curve(Branch):
         d.update({"kind": self.kind.value, "param2": self.param2,
                   "boundary": to_jsonable(dict(self.boundary)),
                   "bounds": {k: list(v) for k, v in self.bounds.items()},
-                  "elapsed": self.elapsed})
+                  "elapsed": self.elapsed, "scale": list(self.scale)})
         return d
 
 
@@ -219,7 +249,8 @@ def _sequence_rows(bvp, w, pm, boundary: dict):
     """``(aux, rows, x(t*))`` of a sequence boundary (``x(t*)`` ``None`` for a duration).
 
     ``duration``: ``T_j = 0``; ``graze``: ``h(x(t*)) = 0`` and ``dh/dt = 0`` with
-    ``x(t*)`` the flow of segment ``j`` from its start (at the BVP's step size).
+    ``x(t*)`` the RK flow of segment ``j`` from its start, in as many steps as the
+    BVP takes over the whole segment (so at most the BVP's step size).
     """
     sys_, L = bvp.system, bvp.layout
     j = int(boundary["segment"])
@@ -296,14 +327,23 @@ class _System:
             aux, C = ca.vertcat(aux, aux_e), ca.vertcat(C, C_e)
         self.na = aux.shape[0]
         X = ca.vertcat(w, aux, mu)
-        Fx = ca.vertcat(G, C)
         self.size = X.shape[0]
-        self.fun = ca.Function("curve_F", [X, P, b], [Fx, ca.jacobian(Fx, X)])
+        # the BVP rows' Jacobian symbolically; the condition rows' (second derivatives of
+        # the flows through J) by CasADi's own Jacobian of a function: 3x faster to build
+        # and 7x faster to evaluate for EduBot than one symbolic Jacobian of everything
+        fG = ca.Function("curve_G", [X, P], [G, ca.jacobian(G, X)])
+        fC = ca.Function("curve_C", [X, P, b], [C], ["X", "P", "b"], ["C"])
+        jC = fC.factory("curve_C_jac", ["X", "P", "b"], ["C", "jac:C:X"])
+        Xs, Ps, bs = ca.MX.sym("X", X.shape[0]), ca.MX.sym("P", P.shape[0]), \
+            ca.MX.sym("b", b.shape[0])
+        g_val, g_jac = fG(Xs, Ps)
+        c_val, c_jac = jC(Xs, Ps, bs)
+        self.fun = ca.Function("curve_F", [Xs, Ps, bs], [ca.vertcat(g_val, c_val),
+                                                       ca.vertcat(g_jac, c_jac)])
         self.square = extra is not None
         if hasattr(self, "_xs"):
             self.graze_state = ca.Function("graze_state", [X, P], [self._xs])
         self.nb = b.shape[0]
-        self.P_sym = P
 
     # ---------------------------------------------------------------- pieces
     def split(self, X):
@@ -401,7 +441,7 @@ class _Run:
 
     def __init__(self, start: GaitSolution, kind: CurveKind, param: str, param2: str,
                  bounds, boundary, opt: CurveOptions, direction: int, callback,
-                 at=None) -> None:
+                 at=None, curve: Curve | None = None, resume: bool = False) -> None:
         if not start.converged or start.bvp is None:
             raise ModelError(f"continue_curve needs a converged start gait: {start.message}")
         bvp = start.bvp
@@ -421,6 +461,8 @@ class _Run:
         mu0 = (float(self.base_P[i1]), float(self.base_P[i2]))
         scale = tuple(s or (abs(m) if m != 0 else 1.0) for s, m in zip(opt.scale, mu0,
                                                                       strict=True))
+        if curve is not None and curve.scale:
+            scale = tuple(curve.scale)  # the arclength metric (and stored x) of the curve
         self.scale = scale
         self.bounds = self._check_bounds(bounds, mu0)
         self.at = {}
@@ -440,11 +482,23 @@ class _Run:
         self.sys = solver.cache.get(
             ("curve", kind.value, (i1, i2), scale, tuple(sorted(self.boundary.items()))),
             lambda: _System(solver, kind, (i1, i2), scale, self.boundary))
-        self.curve = Curve(system.name, param, system.param_dict(start.params), opt,
-                           kind=kind, param2=param2, boundary=dict(self.boundary),
-                           bounds={k: tuple(v) for k, v in self.bounds.items()},
-                           transcription={"steps_per_node": bvp.options.steps_per_node,
-                                          "closing": bvp.options.closing})
+        self.curve = curve if curve is not None else Curve(
+            system.name, param, system.param_dict(start.params), opt, kind=kind, param2=param2,
+            boundary=dict(self.boundary), bounds={k: tuple(v) for k, v in self.bounds.items()},
+            transcription={"steps_per_node": bvp.options.steps_per_node,
+                           "closing": bvp.options.closing}, scale=scale)
+        #: ``(gait, direction)`` in a new word beyond a sequence boundary, to go on from
+        self.beyond: tuple[GaitSolution, int] | None = None
+        self.resume = resume
+        if resume:
+            c = self.curve
+            if (c.kind, c.param, c.param2) != (kind, param, param2) or c.boundary != dict(
+                    self.boundary):
+                raise OptionError(f"continue_curve: the curve to resume is a {c.kind.value} "
+                                  f"curve in ({c.param}, {c.param2}), not {kind.value} in "
+                                  f"({param}, {param2})")
+            c.special_points = [sp for sp in c.special_points if sp.type != "end"]
+            c.status, c.message, c.options = BranchStatus.RUNNING, "", opt
         self.direction = 1.0 if direction >= 0 else -1.0
         self.done = False
         self.ds = opt.ds
@@ -529,8 +583,23 @@ class _Run:
 
     def _initial(self, start: GaitSolution, mu0) -> None:
         sys_, opt = self.sys, self.opt
-        aux, b = self._initial_aux(start)
-        X = np.concatenate([start.w, aux, [mu0[0] / self.scale[0], mu0[1] / self.scale[1]]])
+        last = self.curve.points[-1] if self.resume and self.curve.points else None
+        if last is not None and last.x is not None and last.x.shape == (sys_.size,):
+            if max(abs(last.param - mu0[0]) / self.scale[0],
+                   abs(last.param2 - mu0[1]) / self.scale[1]) > 1e-9 or np.max(
+                    np.abs(last.z0 - start.z0)) > 1e-8:
+                raise ModelError("continue_curve: to resume a curve, start from (a re-solve "
+                                 "of) its last point")
+            X = np.array(last.x, float)
+            X[: sys_.n] = start.w
+            self.b = np.zeros(sys_.nb)
+            self._renew_border(X)  # the border vectors from the stored eigenvector
+            b = self.b
+        else:
+            last = None
+            aux, b = self._initial_aux(start)
+            X = np.concatenate([start.w, aux, [mu0[0] / self.scale[0],
+                                               mu0[1] / self.scale[1]]])
         # correct at fixed param2: the codimension-one point of the one-parameter branch
         row = np.zeros(sys_.size)
         row[-1] = 1.0
@@ -545,14 +614,19 @@ class _Run:
         self._renew_border(Xc)
         t = sys_.tangent(Xc, self.base_P, self.b)
         comp = t[-1] if abs(t[-1]) > 1e-12 else t[-2]
-        if comp * self.direction < 0:
+        if last is not None and last.tangent is not None and last.tangent.shape == t.shape:
+            comp = float(t @ last.tangent)  # resume in the direction of travel
+        if comp * (1.0 if last is not None else self.direction) < 0:
             t = -t
         if not sol.success:
             raise ModelError(f"continue_curve: the start point is not an admissible gait: "
                              f"{sol.message}")
         self.X, self.t = Xc, t
         pt = self._point(sol, Xc, t)
-        self.curve.points.append(pt)
+        if last is not None:
+            self.curve.points[-1] = pt
+        else:
+            self.curve.points.append(pt)
         self.pt = pt
         if self.callback is not None:
             self.callback(self.curve)
@@ -571,9 +645,10 @@ class _Run:
             u = u - (u @ v) * v
             self.b = u / np.linalg.norm(u)
             return True
-        cos = (self.b @ v) / (np.linalg.norm(self.b) * np.linalg.norm(v))
-        if abs(cos) > 0.9 and abs(np.linalg.norm(v) - 1) < 0.5:
-            return False
+        if np.any(self.b):
+            cos = (self.b @ v) / (np.linalg.norm(self.b) * np.linalg.norm(v))
+            if abs(cos) > 0.9 and abs(np.linalg.norm(v) - 1) < 0.5:
+                return False
         self.b = v / (v @ v)
         return True
 
@@ -591,6 +666,27 @@ class _Run:
         g = np.asarray(self.solver.bvp.residual(w, P)).ravel()
         stats = {"return_status": "Solve_Succeeded", "iter_count": iterations}
         verify = True if full else ("fast" if self.opt.monitor else False)
+        if self.boundary.get("boundary") == "duration":
+            # on a zero-duration boundary the segment's own duration is the condition, not a
+            # failure, and the simulator cannot follow two coincident events in the word's
+            # order: the fine-grid check with the zero duration allowed
+            sol = self.solver.finish(p, P, w, g, stats, 0.0, None, False)
+            if verify and sol.converged:
+                # checked as the limit of the word: the segment given a duration of 1e-15 s
+                # (moving the states by that times their rate), durations > 0 required
+                wc = np.array(w, float)
+                k = self.solver.bvp.layout.i_T.start + int(self.boundary["segment"])
+                wc[k] = max(wc[k], 1e-15)
+                sopt = replace(self.solver.options, min_duration=0.0)
+                adm = check_admissibility_fast(self.system, self.solver.bvp, wc, p, sopt)
+                ok = adm.success and sol.residual <= self.solver.options.tol
+                sol = replace(sol, admissibility=adm, success=ok,
+                              error_estimate=adm.error_estimate,
+                              status=GaitStatus.NOT_VERIFIED if ok else GaitStatus.INADMISSIBLE,
+                              message="converged and admissible (fine-grid check, zero "
+                                      "duration allowed)" if ok else f"inadmissible: "
+                                      f"{adm.message}")
+            return sol
         return self.solver.finish(p, P, w, g, stats, 0.0, None, verify)
 
     def _condition(self, sol: GaitSolution, X) -> dict:
@@ -626,9 +722,9 @@ class _Run:
             durations=sol.durations.copy(), period=sol.period,
             multipliers=fl.multipliers.copy(), stable=fl.stable,
             spectral_radius=fl.spectral_radius, error_estimate=sol.error_estimate,
-            residual=sol.residual, w=np.array(X), tangent=None if t is None else np.array(t),
+            residual=sol.residual, w=sol.w.copy(), tangent=None if t is None else np.array(t),
             nodes=sol.bvp.layout.nodes, solution=sol, param2=float(mu[1]),
-            condition=self._condition(sol, X))
+            condition=self._condition(sol, X), x=np.array(X))
 
     # -------------------------------------------------------------- steps
     def step(self) -> None:
@@ -732,16 +828,16 @@ class _Run:
 
     def _detect(self, a: CurvePoint, b: CurvePoint) -> None:
         """Locate sign changes of the codimension-two test functions between ``a`` and ``b``."""
-        fa = _tests(self.kind, a.solution.floquet().jacobian, self.sys.split(a.w)[1])
-        fb = _tests(self.kind, b.solution.floquet().jacobian, self.sys.split(b.w)[1])
-        s_total = float(np.linalg.norm(b.w - a.w))
+        fa = _tests(self.kind, a.solution.floquet().jacobian, self.sys.split(a.x)[1])
+        fb = _tests(self.kind, b.solution.floquet().jacobian, self.sys.split(b.x)[1])
+        s_total = float(np.linalg.norm(b.x - a.x))
         for name, va in fa.items():
             vb = fb.get(name, math.nan)
             if not (np.isfinite(va) and np.isfinite(vb) and va * vb < 0):
                 continue
 
             def f(s, name=name):
-                X, sol = self._at(a.w, a.tangent, s)
+                X, sol = self._at(a.x, a.tangent, s)
                 if X is None:
                     return math.nan, None
                 return _tests(self.kind, sol.floquet().jacobian, self.sys.split(X)[1])[name], \
@@ -752,7 +848,7 @@ class _Run:
             if found is None:
                 continue
             X, s, sol = found
-            X, sol = self._at(a.w, a.tangent, s, full=True)
+            X, sol = self._at(a.x, a.tangent, s, full=True)
             pt = self._point(sol, X, None)
             info = {"test": name, "multipliers": multipliers_json(pt.multipliers),
                     "param2": pt.param2}
@@ -774,13 +870,13 @@ class _Run:
                 return dmin if kind == "domain" else -margins[guard]
             return 1.0 if s_sol.success else -1.0
 
-        s_total = float(self.t @ (X - a.w))
+        s_total = float(self.t @ (X - a.x))
         fa, fb = test(a.solution), test(sol)
         found = None
         if fa > 0 and fb <= 0:
 
             def f(s):
-                Xs, ss = self._at(a.w, a.tangent, s)
+                Xs, ss = self._at(a.x, a.tangent, s)
                 if Xs is None:
                     return math.nan, None
                 return test(ss), (Xs, s, ss)
@@ -803,9 +899,71 @@ class _Run:
                               self.solver.bvp.options.closing)
         info["reposed_words"] = [{"how": how, "word": list(wd)} for how, wd, _ in words]
         self.curve.special_points.append(SpecialPoint("sequence_boundary", pt.param, pt, info))
+        if self.opt.sequence_changes and self.kind is not CurveKind.SEQUENCE:
+            self._repose(sol, X, pt, info, kind, seg, guard)
         self.end(BranchStatus.ENDED, (
             f"the word {' '.join(a.sequence)} stops being admissible at {self.param} = "
             f"{pt.param:.10g}, {self.param2} = {pt.param2:.10g} ({adm.message})"))
+
+    def _repose(self, sol: GaitSolution, X, pt: CurvePoint, info: dict, kind: str, seg,
+                guard) -> None:
+        """Find an orbit in a new word beyond the boundary, near the old word's orbit there.
+
+        ``sol`` is the old word's (inadmissible) orbit at the failed step's parameters
+        ``X``; each re-posed word (:func:`~edubot_opt.continuation.sequence.reposings`) is
+        solved there, split from ``sol`` where the new word inserts events. The first
+        admissible one whose section state is within ten times the step's change of
+        ``sol``'s becomes ``self.beyond``; every attempt is recorded in ``info['tried']``.
+        """
+        system = self.system
+        bvp = self.solver.bvp
+        p = self.sys.params(self.base_P, X)[: system.np]
+        q = sol.q0
+        cands = reposings(system, p, q, tuple(sol.sequence), bvp.options.closing, kind, seg,
+                          guard)[:MAX_REPOSINGS]
+        gap_tol = max(1e-6, 10 * float(np.max(np.abs(q - pt.q0))))
+        tried = []
+        solvers: dict = {}
+
+        def solver_for(events, nodes):
+            key = (tuple(events), tuple(nodes))
+            if key not in solvers:
+                solvers[key] = GaitSolver(system, events, bvp.options, options=self.solver.options,
+                                          nodes=nodes)
+            return solvers[key]
+
+        def attempt(rp, near):
+            guess = rp.guess(system, p, q, near)
+            nodes = choose_nodes(system, rp.schedule.modes, guess, p, bvp.options, None)
+            solver = solver_for(rp.schedule.events, nodes)
+            return solver.solve(p, solver.bvp.pack_guess(guess))
+
+        for rp in cands:
+            new, msgs = None, []
+            for near in (sol, None):
+                try:
+                    new = attempt(rp, near)
+                    msgs.append(new.message)
+                except (ModelError, ArithmeticError) as exc:
+                    msgs.append(f"no guess: {exc}")
+                    new = None
+                if new is not None and new.success:
+                    break
+            rec = {"how": rp.how, "word": list(rp.word), "message": "; ".join(msgs)}
+            if new is not None and new.success:
+                gap = float(np.max(np.abs(new.q0 - q)))
+                rec["gap"] = gap
+                if gap <= gap_tol:
+                    tried.append(rec)
+                    d = X[-1] - pt.x[-1]
+                    self.beyond = (new, 1 if d >= 0 else -1)
+                    info["new_sequence"] = list(rp.word)
+                    break
+                rec["message"] = f"not continuous: section state {gap:.3g} from the old orbit"
+            tried.append(rec)
+        info["tried"] = tried
+        info["continued"] = False  # set by continue_curve once the curve goes on
+        info.setdefault("new_sequence", None)
 
     def _exact_boundary(self, Xs, ss: GaitSolution, kind: str, seg, guard):
         """The curve's point on the sequence boundary as a square system: ``(point, info)``.
@@ -874,7 +1032,8 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
                    boundary: Mapping | None = None, options: CurveOptions | None = None,
                    direction: int = +1,
                    callback: Callable[[Curve], None] | None = None,
-                   at: Mapping[str, Sequence[float]] | None = None) -> Curve:
+                   at: Mapping[str, Sequence[float]] | None = None,
+                   curve: Curve | None = None) -> Curve:
     """Continue a codimension-one point of a gait in two parameters.
 
     Parameters
@@ -905,6 +1064,10 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
     at
         ``{name: values}`` for ``param`` and/or ``param2``: the curve places a point
         (and a ``user`` special point) at each value it passes.
+    curve
+        Resume this curve (same kind, parameters and boundary): ``start`` is (a
+        re-solve of) its last point, which it replaces; the curve goes on in its
+        direction of travel, up to ``options.max_points`` points in all.
 
     Returns
     -------
@@ -931,12 +1094,33 @@ def continue_curve(start: GaitSolution, kind: str | CurveKind, param: str, param
     if isinstance(direction, bool) or direction not in (1, -1):
         raise OptionError(f"continue_curve: direction = {direction!r} is invalid: must be "
                           "+1 or -1")
-    run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback, at)
+    if curve is not None and not isinstance(curve, Curve):
+        raise OptionError(f"continue_curve: curve must be a Curve, got {type(curve).__name__}")
+    run = _Run(start, kind, param, param2, bounds, boundary, opt, direction, callback, at,
+               curve=curve, resume=curve is not None)
+    changes = 0
+    t0 = time.perf_counter()
     with signals.converting():
-        while not run.done and len(run.curve.points) < opt.max_points:
-            signals.check()
-            run.step()
-    return run.finish()
+        while True:
+            while not run.done and len(run.curve.points) < opt.max_points:
+                signals.check()
+                run.step()
+            curve = run.finish()
+            if (run.beyond is None or changes >= opt.max_sequence_changes
+                    or len(curve.points) >= opt.max_points):
+                break
+            sp = curve.special_points[-1]
+            gait, d = run.beyond
+            try:
+                run = _Run(gait, kind, param, param2, bounds, boundary, opt, d, callback, at,
+                           curve=curve)
+            except (ModelError, OptionError) as exc:
+                sp.info["continue_error"] = str(exc)
+                break
+            sp.info["continued"] = True
+            changes += 1
+    curve.elapsed = time.perf_counter() - t0
+    return curve
 
 
 def curve_start(branch: Branch, kind: str | CurveKind, index: int = 0) -> GaitSolution:
