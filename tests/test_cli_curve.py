@@ -237,11 +237,14 @@ def test_fold_curve_at_a_point_interrupted_and_resumed(capsys, tmp_path, monkeyp
     assert code == EXIT_OK, err
     doc = json.loads(out)
     assert doc["start"]["how"] == "resume" and doc["status"] == "max_points"
-    assert doc["message"] == "6 points (max_points = 6)"
+    assert doc["message"] == "6 points"
     pts = doc["points"]
     assert len(pts) == 6
     # the stored points are kept as they were, and the curve goes on the same way (e falls)
-    assert [p["param"] for p in pts[:2]] == [p.param for p in saved.points]
+    assert pts[0]["param"] == saved.points[0].param
+    # the last stored point is solved again (to the resume tolerance 1e-9) and replaced
+    assert abs(pts[1]["param"] - saved.points[1].param) < 1e-9
+    assert pts[1]["param2"] == saved.points[1].param2
     es = [p["param2"] for p in pts]
     assert all(b < a for a, b in zip(es, es[1:], strict=False))
     for p in pts:

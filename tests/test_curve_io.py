@@ -56,7 +56,8 @@ def _point(A: float, e: float, kind: str, cls=CurvePoint) -> BranchPoint:
                stable=bool(np.max(np.abs(mult)) < 1), spectral_radius=float(np.max(np.abs(mult))),
                error_estimate=float("nan") if e == E_VALUES[3] else 1e-12, residual=1e-14,
                measures={"max_y": 0.1 * A}, w=np.linspace(0.0, 1.0, 5) * A,
-               tangent=np.array([0.6, 0.8]), nodes=(2,), **extra)
+               tangent=np.array([0.6, 0.8]), nodes=(2,), **extra,
+               **({"x": np.array([0.1, 0.2, A / 0.3, e / 0.5])} if cls is CurvePoint else {}))
 
 
 def ball_curve(kind: str = "pd") -> Curve:
@@ -78,6 +79,8 @@ def ball_curve(kind: str = "pd") -> Curve:
     curve.message = "left the bounds e in [0.45, 0.55]"
     curve.bounds = {"e": (0.45, 0.55)}
     curve.elapsed = 0.25
+    curve.scale = (0.3, 0.5)
+    curve.points[1].x = None  # a point without the curve's unknowns is stored as such
     return curve
 
 
@@ -86,7 +89,8 @@ def assert_same_point(a, b) -> None:
     for name in ("param", "period", "spectral_radius", "residual", "stable", "sequence",
                  "nodes", "measures"):
         assert getattr(a, name) == getattr(b, name), name
-    for name in ("z0", "q0", "durations", "multipliers", "w", "tangent"):
+    for name in ("z0", "q0", "durations", "multipliers", "w", "tangent") + (
+            ("x",) if isinstance(a, CurvePoint) else ()):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     # NaN (an unverified point's error estimate) must come back as NaN
     assert a.error_estimate == b.error_estimate or (math.isnan(a.error_estimate)
@@ -99,7 +103,7 @@ def assert_same_point(a, b) -> None:
 def assert_same_curve(a: Curve, b: Curve) -> None:
     assert (a.model, a.param, a.param2, a.kind, a.boundary, a.bounds) == (
         b.model, b.param, b.param2, b.kind, b.boundary, b.bounds)
-    assert a.params == b.params and a.options == b.options
+    assert a.params == b.params and a.options == b.options and a.scale == b.scale
     assert (a.status, a.message) == (b.status, b.message)
     assert len(a.points) == len(b.points)
     for p, q in zip(a.points, b.points, strict=True):

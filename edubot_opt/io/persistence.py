@@ -41,6 +41,14 @@ flushes and fsyncs it and renames it over the target (:func:`os.replace`), so
 an interrupted save leaves the previous file intact. :func:`resume_branch`
 rebuilds the model and the BVP of the last point, re-solves it from its stored
 decision vector and continues the branch from there.
+
+Two-parameter curves (:class:`~edubot_opt.continuation.curve.Curve`) use the
+same format under the schema ``edubot_opt.curve`` (:func:`save_curve`,
+:func:`load_curve`, :func:`resume_curve`): the payload adds the curve's
+``kind``, ``param2``, ``boundary``, ``bounds``, ``scale`` and ``elapsed``, and
+every point its ``param2``, ``condition`` (critical multiplier, eigenvector,
+angle, or the boundary's value) and ``x`` (the curve's unknowns). Each loader
+refuses the other schema with a message that names what the file holds.
 """
 
 from __future__ import annotations
@@ -187,7 +195,8 @@ def _point_doc(p: BranchPoint) -> dict:
         "w": None if p.w is None else np.asarray(p.w, float),
         "tangent": None if p.tangent is None else np.asarray(p.tangent, float),
         # a curve point also carries the second parameter and its defining condition
-        **({"param2": float(p.param2), "condition": dict(p.condition)}
+        **({"param2": float(p.param2), "condition": dict(p.condition),
+            "x": None if p.x is None else np.asarray(p.x, float)}
            if isinstance(p, CurvePoint) else {}),
     }
 
@@ -273,6 +282,7 @@ def _payload(branch: Branch, system: HybridSystem | None) -> dict:
             "bounds": None if bounds is None else
             {str(k): [float(v[0]), float(v[1])] for k, v in dict(bounds).items()},
             "elapsed": float(branch.elapsed),
+            "scale": [float(v) for v in branch.scale],
         })
     return payload
 
@@ -405,7 +415,8 @@ class _Reader:
         extra = {}
         if curve:
             extra = {"param2": self.num(d, "param2", where),
-                     "condition": self.obj(d, "condition", where)}
+                     "condition": self.obj(d, "condition", where),
+                     "x": self.array(d, "x", where, optional=True)}
         return (CurvePoint if curve else BranchPoint)(
             **extra,
             param=self.num(d, "param", where),
@@ -522,6 +533,10 @@ def _branch_from_payload(raw: dict, source: str, w: str, curve: bool = False) ->
         bounds = {k: (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
         extra["bounds"] = bounds
         extra["elapsed"] = r.num(payload, "elapsed", w)
+        scale = r.array(payload, "scale", w) if "scale" in payload else np.zeros(0)
+        if scale.size not in (0, 2) or not np.all(scale > 0):
+            raise r.error(f"{w}.scale", f"expected two positive numbers, got {scale.tolist()}")
+        extra["scale"] = tuple(float(v) for v in scale)
     branch = (Curve if curve else Branch)(
         **extra,
         model=r.text(model, "name", f"{w}.model"),
@@ -790,11 +805,8 @@ def _resume_solution(branch: Branch, ctx: dict, source: str, point: BranchPoint 
     else:
         params[branch.param] = last.param
     w = last.w
-    if isinstance(last, CurvePoint):
-        # a curve point moves both parameters, and its w holds the gait BVP's unknowns
-        # followed by the curve's own (eigenvector, parameters)
+    if isinstance(last, CurvePoint):  # a curve point moves both parameters
         params[branch.param2] = last.param2
-        w = w[: solver.bvp.layout.size]
     sol = solver.solve(system.param_vector(params), w, energy=energy)
     if not (sol.success if admissible else sol.converged):
         raise PersistenceError(f"{source}: {what} ({branch.param} = {last.param!r}) "
@@ -909,30 +921,6 @@ def resume_branch(
 
 
 # ------------------------------------------------------------- resume a curve
-class _Backwards(Exception):
-    """Raised from the resume callback when the continued curve turns back on itself."""
-
-
-def _curve_step(curve: Curve, a: CurvePoint, b: CurvePoint) -> np.ndarray:
-    """The step ``a -> b`` in both parameters, each scaled by its start value."""
-    p0 = curve.points[0]
-    scale = np.maximum(np.abs([p0.param, p0.param2]), 1e-12)
-    return np.array([b.param - a.param, b.param2 - a.param2]) / scale
-
-
-def _merged(curve: Curve, new: Curve) -> Curve:
-    """``curve`` followed by the points of ``new`` after its first (the resumed point)."""
-    start = new.points[0] if new.points else None
-    specials = list(curve.special_points)
-    last = curve.points[-1]
-    # the old end marker is no longer the end of the curve
-    while specials and specials[-1].type == "end" and specials[-1].point is last:
-        specials.pop()
-    specials += [s for s in new.special_points if start is None or s.point is not start]
-    return replace(curve, points=curve.points + new.points[1:], special_points=specials,
-                   status=new.status, message=new.message, options=new.options)
-
-
 def resume_curve(
     path_or_curve: str | os.PathLike | Curve,
     options: CurveOptions | None = None,
@@ -945,9 +933,8 @@ def resume_curve(
     The model and the gait BVP of the last point are rebuilt and re-solved from
     the stored decision vector (it must reproduce the stored touchdown state to
     ``RESUME_TOL``), then :func:`~edubot_opt.continuation.curve.continue_curve`
-    goes on from it in the direction of travel: the first new step is compared
-    with the last stored one, and a curve that turns back is continued the
-    other way instead.
+    (``curve=``) goes on from it in its direction of travel, with the stored
+    curve unknowns ``x`` (eigenvector, ...) and arclength scales.
 
     Parameters
     ----------
@@ -967,8 +954,8 @@ def resume_curve(
     Returns
     -------
     Curve
-        A new curve object: the stored points, then the new ones, with the new
-        special points, status and message.
+        The same curve object: the stored points (the last one solved again),
+        then the new ones, with the new special points, status and message.
 
     Raises
     ------
@@ -990,42 +977,9 @@ def resume_curve(
     opt = options or curve.options
     if bounds is None:
         bounds = curve.bounds or curve.stored.get("bounds")
-    left = opt.max_points - len(curve.points) + 1  # the resumed point is computed again
-    if left < 2:
-        done = replace(curve, options=opt)
-        done.status = BranchStatus.MAX_POINTS
-        done.message = f"{len(curve.points)} points (max_points = {opt.max_points})"
-        return done
-    run_opt = replace(opt, max_points=left)
-    travel = _curve_step(curve, curve.points[-2], last) if len(curve.points) >= 2 else None
-
-    def run(direction: int) -> Curve:
-        checked = [travel is None]
-
-        def step(new: Curve) -> None:
-            if not checked[0] and len(new.points) >= 2:
-                checked[0] = True
-                if float(np.dot(_curve_step(curve, new.points[0], new.points[1]), travel)) < 0:
-                    raise _Backwards
-            if callback is not None:
-                callback(_merged(curve, new))
-
-        return continue_curve(sol, curve.kind, curve.param, curve.param2, bounds=bounds,
-                              boundary=dict(curve.boundary) or None, options=run_opt,
-                              direction=direction, callback=step, at=at)
-
-    # continue_curve's direction is the sign of param2's change (of param's where param2
-    # stays); the check of the first step catches a curve that is parallel to neither
-    first = +1
-    if travel is not None:
-        first = -1 if (travel[1] if abs(travel[1]) > 1e-12 else travel[0]) < 0 else +1
-    try:
-        new = run(first)
-    except _Backwards:
-        new = run(-first)
-    merged = _merged(curve, new)
-    merged.options = opt
-    merged.elapsed = curve.elapsed + new.elapsed
-    if merged.status is BranchStatus.MAX_POINTS:  # the run counted only its own points
-        merged.message = f"{len(merged.points)} points (max_points = {opt.max_points})"
-    return merged
+    before = curve.elapsed
+    out = continue_curve(sol, curve.kind, curve.param, curve.param2, bounds=bounds,
+                         boundary=dict(curve.boundary) or None, options=opt, callback=callback,
+                         at=at, curve=curve)
+    out.elapsed = before + out.elapsed
+    return out
