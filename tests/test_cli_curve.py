@@ -303,6 +303,15 @@ def test_sequence_boundary_from_a_branch_is_the_grazing_closed_form(capsys, tmp_
     assert len(doc["points"]) >= 3
     for p in doc["points"]:
         assert abs(p["param"] - graze_amplitude({"e": p["param2"], "H": 1.45})) < TOL
+    # --segment 0 alone: a zero-duration boundary, which the ball's one-second flight is
+    # nowhere near; the condition cannot be solved at the start: exit 3, not a usage error
+    code, out, err = run(capsys, "curve", "--type", "sequence", "--model", "ball_ceiling",
+                         "--set", "H=1.45", "--param", "A", "--param2", "e", "--from-branch",
+                         str(tmp_path / "graze.json"), "--segment", "0", "--json")
+    assert code == EXIT_STOPPED, err
+    doc = json.loads(out)
+    assert doc["status"] == "start_not_found" and doc["points"] == []
+    assert "the curve cannot start there" in doc["message"]
 
 
 def test_special_boundary_of_each_cause():

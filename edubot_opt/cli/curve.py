@@ -67,8 +67,9 @@ exit codes:
      reached --max-points
   2  usage error: bad option, parameter name or value, a --from-branch file
      without a special point of the --type (one line on stderr)
-  3  the start was not found: the gait at --at, or no special point of the
-     --type on its one-parameter branch
+  3  the start was not found: the gait at --at, no special point of the
+     --type on its one-parameter branch, or the curve's defining condition
+     cannot be solved at the start point
   4  the continuation stalled (step size below its minimum; numerical)
   130  interrupted (Ctrl-C, SIGINT): the curve so far is saved in --out
        (status interrupted); --resume continues it
@@ -684,10 +685,19 @@ def cmd_curve(args: argparse.Namespace) -> int:
                 start = {"found": True, "how": how, "status": "found", "message": why,
                          "special_point": {"type": sp.type, "param": sp.param,
                                            "branch_param": branch.param}}
-                curve = continue_curve(sol, kind, param, param2, bounds=bounds,
-                                       boundary=boundary, options=options,
-                                       direction=args.direction, callback=callback,
-                                       at=marks)
+                try:
+                    curve = continue_curve(sol, kind, param, param2, bounds=bounds,
+                                           boundary=boundary, options=options,
+                                           direction=args.direction, callback=callback,
+                                           at=marks)
+                except ModelError as exc:
+                    # the defining condition cannot be solved at the start (numerical, or a
+                    # start that is no such point): a physical outcome, exit 3
+                    start = {**start, "found": False, "status": "start_not_found",
+                             "message": f"{why}; the curve cannot start there: "
+                                        f"{one_line(exc)}"}
+                    return _report_no_start(setup, args, kind, param, param2, start, bounds,
+                                            time.perf_counter() - t0)
     except KeyboardInterrupt as exc:
         if args.out is not None and "curve" in holder:
             c = holder["curve"]
