@@ -41,6 +41,14 @@ flushes and fsyncs it and renames it over the target (:func:`os.replace`), so
 an interrupted save leaves the previous file intact. :func:`resume_branch`
 rebuilds the model and the BVP of the last point, re-solves it from its stored
 decision vector and continues the branch from there.
+
+Two-parameter curves (:class:`~edubot_opt.continuation.curve.Curve`) use the
+same format under the schema ``edubot_opt.curve`` (:func:`save_curve`,
+:func:`load_curve`, :func:`resume_curve`): the payload adds the curve's
+``kind``, ``param2``, ``boundary``, ``bounds``, ``scale`` and ``elapsed``, and
+every point its ``param2``, ``condition`` (critical multiplier, eigenvector,
+angle, or the boundary's value) and ``x`` (the curve's unknowns). Each loader
+refuses the other schema with a message that names what the file holds.
 """
 
 from __future__ import annotations
@@ -64,6 +72,13 @@ from edubot_opt.continuation import (
     SpecialPoint,
     continue_gait,
 )
+from edubot_opt.continuation.curve import (
+    Curve,
+    CurveKind,
+    CurveOptions,
+    CurvePoint,
+    continue_curve,
+)
 from edubot_opt.core.errors import EdubotOptError, PersistenceError
 from edubot_opt.core.files import write_atomic
 from edubot_opt.core.jsonio import multiplier_record
@@ -76,13 +91,23 @@ __all__ = [
     "SCHEMA", "SCHEMA_VERSION", "register_model_factory", "model_from_info", "branch_document",
     "branch_from_document", "save_branch", "load_branch", "resume_branch", "encode_value",
     "decode_value", "payload_digest", "reject_constant", "read_document",
-    "check_document",
+    "check_document", "CURVE_SCHEMA", "CURVE_SCHEMA_VERSION", "curve_document",
+    "curve_from_document", "save_curve", "load_curve", "resume_curve", "point_solution",
 ]
 
 SCHEMA = "edubot_opt.branch"
 SCHEMA_VERSION = 1
 #: largest accepted difference between a re-solved resume point and the stored one
 RESUME_TOL = 1e-9
+#: schema of a two-parameter curve file (:func:`save_curve`): the branch format, each point
+#: with both parameters and its defining condition, and the curve's kind and boundary
+CURVE_SCHEMA = "edubot_opt.curve"
+CURVE_SCHEMA_VERSION = 1
+#: what each schema is and what reads it, for the message that refuses the other one
+_SCHEMA_READERS = {
+    SCHEMA: "a one-parameter branch (edubot-opt continue --out; load_branch)",
+    CURVE_SCHEMA: "a two-parameter curve (edubot-opt curve --out; load_curve)",
+}
 
 
 
@@ -169,6 +194,10 @@ def _point_doc(p: BranchPoint) -> dict:
         "nodes": [int(k) for k in p.nodes],
         "w": None if p.w is None else np.asarray(p.w, float),
         "tangent": None if p.tangent is None else np.asarray(p.tangent, float),
+        # a curve point also carries the second parameter and its defining condition
+        **({"param2": float(p.param2), "condition": dict(p.condition),
+            "x": None if p.x is None else np.asarray(p.x, float)}
+           if isinstance(p, CurvePoint) else {}),
     }
 
 
@@ -243,6 +272,18 @@ def _payload(branch: Branch, system: HybridSystem | None) -> dict:
         # written before partners were stored have none
         "partners": [_payload(b, system) for b in branch.partners],
     }
+    if isinstance(branch, Curve):
+        kind = branch.kind
+        bounds = branch.bounds or branch.stored.get("bounds")
+        payload.update({
+            "kind": kind.value if isinstance(kind, CurveKind) else str(kind),
+            "param2": branch.param2,
+            "boundary": dict(branch.boundary or {}),
+            "bounds": None if bounds is None else
+            {str(k): [float(v[0]), float(v[1])] for k, v in dict(bounds).items()},
+            "elapsed": float(branch.elapsed),
+            "scale": [float(v) for v in branch.scale],
+        })
     return payload
 
 
@@ -350,7 +391,7 @@ class _Reader:
             raise self.error(f"{where}.status", f"{v!r} is not one of "
                              f"{[s.value for s in BranchStatus]}") from None
 
-    def point(self, d, where: str, nx: int | None) -> BranchPoint:
+    def point(self, d, where: str, nx: int | None, curve: bool = False) -> BranchPoint:
         if not isinstance(d, dict):
             raise self.error(where, "expected an object")
         mult = self.get(d, "multipliers", where)
@@ -371,7 +412,13 @@ class _Reader:
         measures = self.obj(d, "measures", where)
         for k in measures:
             self.num(measures, k, f"{where}.measures")
-        return BranchPoint(
+        extra = {}
+        if curve:
+            extra = {"param2": self.num(d, "param2", where),
+                     "condition": self.obj(d, "condition", where),
+                     "x": self.array(d, "x", where, optional=True)}
+        return (CurvePoint if curve else BranchPoint)(
+            **extra,
             param=self.num(d, "param", where),
             sequence=tuple(self.strings(d, "sequence", where)),
             z0=z0,
@@ -404,8 +451,10 @@ def check_document(doc, source: str, schema: str = SCHEMA, version: int = SCHEMA
                                f"a {type(doc).__name__}, not an object)")
     got = doc.get("schema")
     if got != schema:
+        known = _SCHEMA_READERS.get(got) if isinstance(got, str) else None
+        hint = f"; it holds {known}" if known else ""
         raise PersistenceError(f"{source}: not an edubot_opt {what} file (schema {got!r}, "
-                               f"expected {schema!r})")
+                               f"expected {schema!r}){hint}")
     stored = doc.get("schema_version")
     if isinstance(stored, bool) or not isinstance(stored, int):
         raise PersistenceError(f"{source}: schema_version {stored!r} is not an integer")
@@ -429,8 +478,9 @@ def check_document(doc, source: str, schema: str = SCHEMA, version: int = SCHEMA
     return payload
 
 
-def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
-    """The branch of a checked, still encoded payload (``w``: its place, for messages)."""
+def _branch_from_payload(raw: dict, source: str, w: str, curve: bool = False) -> Branch:
+    """The branch (``curve``: the :class:`Curve`) of a checked, still encoded payload
+    (``w``: its place, for messages)."""
     if not isinstance(raw, dict):
         raise PersistenceError(f"{source}: {w}: expected an object")
     payload = decode_value(raw)
@@ -447,7 +497,7 @@ def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
     pts = r.get(payload, "points", w)
     if not isinstance(pts, list):
         raise r.error(f"{w}.points", "expected a list")
-    points = [r.point(p, f"{w}.points[{i}]", nx) for i, p in enumerate(pts)]
+    points = [r.point(p, f"{w}.points[{i}]", nx, curve) for i, p in enumerate(pts)]
     sps = r.get(payload, "special_points", w)
     if not isinstance(sps, list):
         raise r.error(f"{w}.special_points", "expected a list")
@@ -461,14 +511,38 @@ def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
             pt = points[idx]
         else:
             pd = r.get(s, "point", where)
-            pt = None if pd is None else r.point(pd, f"{where}.point", nx)
+            pt = None if pd is None else r.point(pd, f"{where}.point", nx, curve)
         specials.append(SpecialPoint(r.text(s, "type", where), r.num(s, "param", where), pt,
                                      r.obj(s, "info", where)))
-    branch = Branch(
+    extra: dict = {}
+    bounds = None
+    if curve:
+        kind = r.text(payload, "kind", w)
+        try:
+            extra["kind"] = CurveKind(kind)
+        except ValueError:
+            raise r.error(f"{w}.kind", f"{kind!r} is not one of "
+                          f"{[k.value for k in CurveKind]}") from None
+        extra["param2"] = r.text(payload, "param2", w)
+        extra["boundary"] = r.obj(payload, "boundary", w)
+        bounds = r.obj(payload, "bounds", w, optional=True)
+        for k, v in (bounds or {}).items():
+            if not (isinstance(v, list) and len(v) == 2 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+                raise r.error(f"{w}.bounds.{k}", f"expected [low, high], got {v!r}")
+        bounds = {k: (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
+        extra["bounds"] = bounds
+        extra["elapsed"] = r.num(payload, "elapsed", w)
+        scale = r.array(payload, "scale", w) if "scale" in payload else np.zeros(0)
+        if scale.size not in (0, 2) or not np.all(scale > 0):
+            raise r.error(f"{w}.scale", f"expected two positive numbers, got {scale.tolist()}")
+        extra["scale"] = tuple(float(v) for v in scale)
+    branch = (Curve if curve else Branch)(
+        **extra,
         model=r.text(model, "name", f"{w}.model"),
         param=r.text(payload, "param", w),
         params={k: float(v) for k, v in params.items()},
-        options=r.options(payload, "options", w, ContinuationOptions),
+        options=r.options(payload, "options", w, CurveOptions if curve else ContinuationOptions),
         points=points,
         special_points=specials,
         status=r.status(payload, w),
@@ -486,6 +560,8 @@ def _branch_from_payload(raw: dict, source: str, w: str) -> Branch:
     # validate the stored solver settings now rather than at resume time
     r.options(payload, "transcription_options", w, TranscriptionOptions, optional=True)
     r.options(payload, "solve_options", w, SolveOptions, optional=True)
+    if curve:
+        context["bounds"] = bounds
     branch.stored = context
     partners = payload.get("partners", [])
     if not isinstance(partners, list):
@@ -518,6 +594,49 @@ def branch_from_document(doc, source: str = "<document>") -> Branch:
     return _branch_from_payload(check_document(doc, source), source, "payload")
 
 
+def curve_document(curve: Curve, system: HybridSystem | None = None) -> dict:
+    """The JSON document (schema ``edubot_opt.curve``, version, checksum, payload) of ``curve``.
+
+    The payload is that of :func:`branch_document` with, in addition, the curve's
+    ``kind``, ``param2``, ``boundary`` (the event-sequence boundary it follows, if
+    any) and ``bounds``, and every point's ``param2`` and ``condition``.
+
+    Parameters
+    ----------
+    curve
+        A curve from :func:`~edubot_opt.continuation.curve.continue_curve` or
+        :func:`load_curve`.
+    system
+        The model, when no point of the curve carries a solution.
+    """
+    from edubot_opt import __version__
+
+    if not isinstance(curve, Curve):
+        raise PersistenceError(f"curve_document needs a Curve, got a {type(curve).__name__} "
+                               "(a one-parameter branch is saved with save_branch)")
+    payload = encode_value(_payload(curve, system), "curve")
+    return {
+        "schema": CURVE_SCHEMA,
+        "schema_version": CURVE_SCHEMA_VERSION,
+        "written_by": {"package": "edubot_opt", "version": __version__},
+        "sha256": payload_digest(payload),
+        "payload": payload,
+    }
+
+
+def curve_from_document(doc, source: str = "<document>") -> Curve:
+    """Rebuild a :class:`~edubot_opt.continuation.curve.Curve` from its parsed document.
+
+    Raises
+    ------
+    PersistenceError
+        Wrong schema (a branch file names itself) or version, checksum mismatch,
+        missing or malformed keys.
+    """
+    raw = check_document(doc, source, CURVE_SCHEMA, CURVE_SCHEMA_VERSION, "curve")
+    return _branch_from_payload(raw, source, "payload", curve=True)
+
+
 # ------------------------------------------------------------- save / load
 def save_branch(branch: Branch, path: str | os.PathLike, system: HybridSystem | None = None
                 ) -> Path:
@@ -542,9 +661,35 @@ def save_branch(branch: Branch, path: str | os.PathLike, system: HybridSystem | 
     pathlib.Path
         The written file.
     """
-    path = Path(path)
-    doc = branch_document(branch, system)
+    if isinstance(branch, Curve):
+        raise PersistenceError("save_branch got a two-parameter Curve; save it with save_curve")
+    return _write_document(branch_document(branch, system), Path(path))
 
+
+def save_curve(curve: Curve, path: str | os.PathLike, system: HybridSystem | None = None
+               ) -> Path:
+    """Write ``curve`` to ``path`` atomically (as :func:`save_branch` writes a branch).
+
+    Parameters
+    ----------
+    curve
+        The curve to save (:func:`curve_document` gives the format).
+    path
+        Target file (conventionally ``*.json``).
+    system
+        The model, needed only when no point carries a solution and the curve
+        was not loaded from a file.
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+    """
+    return _write_document(curve_document(curve, system), Path(path))
+
+
+def _write_document(doc: dict, path: Path) -> Path:
+    """Write ``doc`` as strict JSON to ``path`` atomically and durably."""
     def dump(fh):
         json.dump(doc, fh, indent=1, ensure_ascii=True, allow_nan=False)
         fh.write("\n")
@@ -589,6 +734,25 @@ def load_branch(path: str | os.PathLike) -> Branch:
     return branch_from_document(read_document(path, "branch"), str(path))
 
 
+def load_curve(path: str | os.PathLike) -> Curve:
+    """Read a curve saved by :func:`save_curve`.
+
+    Returns
+    -------
+    Curve
+        Points (:class:`~edubot_opt.continuation.curve.CurvePoint`, with
+        ``solution=None``) and special points rebuilt; the model description,
+        solver settings and bounds are kept for :func:`save_curve` and
+        :func:`resume_curve`.
+
+    Raises
+    ------
+    PersistenceError
+        As :func:`load_branch`; a branch file is refused with a message that says so.
+    """
+    return curve_from_document(read_document(path, "curve"), str(path))
+
+
 def read_document(path: str | os.PathLike, what: str):
     """The parsed strict JSON of the ``what`` file ``path`` (errors name the file).
 
@@ -610,11 +774,17 @@ def read_document(path: str | os.PathLike, what: str):
 
 
 # ------------------------------------------------------------------ resume
-def _resume_solution(branch: Branch, ctx: dict, source: str):
-    last = branch.points[-1]
+def _resume_solution(branch: Branch, ctx: dict, source: str, point: BranchPoint | None = None,
+                     what: str = "the last point", admissible: bool = True):
+    """Re-solve ``point`` (default the last) of a loaded branch or curve from its stored ``w``.
+
+    ``admissible=False`` accepts a converged orbit that fails the admissibility
+    check (a special point on a sequence boundary grazes it by construction).
+    """
+    last = branch.points[-1] if point is None else point
     if last.w is None:
-        raise PersistenceError(f"{source}: the last point stores no decision vector w, so the "
-                               "branch cannot be resumed")
+        raise PersistenceError(f"{source}: {what} stores no decision vector w, so it cannot "
+                               "be solved again")
     model = decode_value(ctx["model"])
     system = model_from_info(model.get("info", {}), name=branch.model)
     if list(system.parameter_names) != list(model.get("parameter_names", [])):
@@ -634,15 +804,49 @@ def _resume_solution(branch: Branch, ctx: dict, source: str):
         energy = last.param
     else:
         params[branch.param] = last.param
-    sol = solver.solve(system.param_vector(params), last.w, energy=energy)
-    if not sol.success:
-        raise PersistenceError(f"{source}: the last point ({branch.param} = {last.param!r}) "
+    w = last.w
+    if isinstance(last, CurvePoint):  # a curve point moves both parameters
+        params[branch.param2] = last.param2
+    sol = solver.solve(system.param_vector(params), w, energy=energy)
+    if not (sol.success if admissible else sol.converged):
+        raise PersistenceError(f"{source}: {what} ({branch.param} = {last.param!r}) "
                                f"does not re-solve: {sol.message}")
     dz = float(np.max(np.abs(sol.z0 - last.z0)))
     if not dz < RESUME_TOL:
-        raise PersistenceError(f"{source}: the re-solved last point differs from the stored one "
+        raise PersistenceError(f"{source}: {what}, solved again, differs from the stored one "
                                f"(max |dz0| = {dz:.3g} >= {RESUME_TOL:g}); the model or solver "
                                "settings are not those the branch was computed with")
+    return sol
+
+
+def point_solution(branch: Branch, point: BranchPoint, source: str | None = None,
+                   admissible: bool = True):
+    """The gait of a stored ``point`` of a loaded ``branch`` (or curve), solved again.
+
+    The model is rebuilt from the stored description and the point's BVP from
+    its sequence and shooting nodes; the solve starts from its stored decision
+    vector and must reproduce its touchdown state to ``RESUME_TOL`` (e.g. to
+    start a curve at a special point of a branch file:
+    :func:`~edubot_opt.continuation.curve.curve_start` needs solutions). With
+    ``admissible=False`` a converged orbit that fails its admissibility check is
+    accepted (a sequence-change point lies on the boundary).
+
+    Returns
+    -------
+    GaitSolution
+        Also stored as ``point.solution``.
+
+    Raises
+    ------
+    PersistenceError
+        The model cannot be rebuilt, or the point does not re-solve to the stored one.
+    """
+    if point.solution is not None:
+        return point.solution
+    source = source or f"branch of {branch.model}"
+    sol = _resume_solution(branch, _context(branch, None), source, point,
+                           f"the point at {branch.param} = {point.param:.10g}", admissible)
+    point.solution = sol
     return sol
 
 
@@ -714,3 +918,68 @@ def resume_branch(
     branch.status, branch.message = BranchStatus.RUNNING, ""
     return continue_gait(sol, branch.param, to=target, options=run, progress=progress,
                          branch=branch, on_point=on_point)
+
+
+# ------------------------------------------------------------- resume a curve
+def resume_curve(
+    path_or_curve: str | os.PathLike | Curve,
+    options: CurveOptions | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    callback: Callable[[Curve], None] | None = None,
+    at: Mapping[str, tuple[float, ...]] | None = None,
+) -> Curve:
+    """Continue a saved (or loaded) two-parameter curve from its last point.
+
+    The model and the gait BVP of the last point are rebuilt and re-solved from
+    the stored decision vector (it must reproduce the stored touchdown state to
+    ``RESUME_TOL``), then :func:`~edubot_opt.continuation.curve.continue_curve`
+    (``curve=``) goes on from it in its direction of travel, with the stored
+    curve unknowns ``x`` (eigenvector, ...) and arclength scales.
+
+    Parameters
+    ----------
+    path_or_curve
+        A curve file, or a curve (loaded or fresh).
+    options
+        :class:`~edubot_opt.continuation.curve.CurveOptions`; by default the
+        stored ones. ``max_points`` counts the stored points.
+    bounds
+        ``{name: (low, high)}`` of the parameters; by default the stored bounds.
+    callback
+        Called with the whole curve (stored and new points) after every new point.
+    at
+        As in :func:`~edubot_opt.continuation.curve.continue_curve`: values of the
+        parameters at which the new part of the curve places points.
+
+    Returns
+    -------
+    Curve
+        The same curve object: the stored points (the last one solved again),
+        then the new ones, with the new special points, status and message.
+
+    Raises
+    ------
+    PersistenceError
+        The file is invalid, the model cannot be rebuilt, or the last point does
+        not re-solve to the stored one.
+    """
+    if isinstance(path_or_curve, Curve):
+        curve, source = path_or_curve, f"curve of {path_or_curve.model}"
+    else:
+        curve, source = load_curve(path_or_curve), str(path_or_curve)
+    if not curve.points:
+        raise PersistenceError(f"{source}: the curve has no points to resume from")
+    last = curve.points[-1]
+    sol = last.solution
+    if sol is None:
+        sol = _resume_solution(curve, _context(curve, None), source)
+        last.solution = sol
+    opt = options or curve.options
+    if bounds is None:
+        bounds = curve.bounds or curve.stored.get("bounds")
+    before = curve.elapsed
+    out = continue_curve(sol, curve.kind, curve.param, curve.param2, bounds=bounds,
+                         boundary=dict(curve.boundary) or None, options=opt, callback=callback,
+                         at=at, curve=curve)
+    out.elapsed = before + out.elapsed
+    return out
