@@ -174,7 +174,7 @@ def test_pd_curve_from_a_branch_file_is_the_closed_form(capsys, tmp_path, ball_b
     code, out, err = run(capsys, "curve", "--type", "pd", *BALL, "--param", "A", "--param2",
                          "e", "--from-branch", str(ball_branch / "pd.json"), "--to",
                          "e=0.45:0.55", "--out", str(out_file), "--plot", str(tmp_path / "fig"),
-                         "--map", str(sweep), "--values", "e=0.52", "--json")
+                         "--map", str(sweep), "--values", "e=0.52,0.54", "--json")
     assert code == EXIT_OK, err
     assert len(out.strip().splitlines()) == 1
     doc = json.loads(out)
@@ -194,11 +194,12 @@ def test_pd_curve_from_a_branch_file_is_the_closed_form(capsys, tmp_path, ball_b
     assert abs(pts[0]["param"] - doc["start"]["special_point"]["param"]) < 1e-8
     # it ends on the box: e = 0.55 (direction +1: e increasing)
     assert pts[-1]["param2"] == pytest.approx(0.55, abs=1e-12)
-    assert [s["type"] for s in doc["special_points"]] == ["user", "end"]
-    # --values: a point placed exactly on the requested e, on the closed form
-    user = doc["special_points"][0]
-    assert user["param2"] == pytest.approx(0.52, abs=1e-12)
-    assert abs(user["param"] - pd_amplitude({"e": 0.52})) < TOL
+    # 0.54 is placed although the step that reaches it would also leave the box
+    assert [s["type"] for s in doc["special_points"]] == ["user", "user", "end"]
+    # --values: points placed exactly on the requested e, on the closed form
+    for user, e in zip(doc["special_points"][:2], (0.52, 0.54)):
+        assert user["param2"] == pytest.approx(e, abs=1e-12)
+        assert abs(user["param"] - pd_amplitude({"e": e})) < TOL
     assert doc["units"]["A"] == "m"
     assert sorted(os.path.basename(f) for f in doc["figures"]) == ["fig_curve.pdf",
                                                                    "fig_curve.png"]

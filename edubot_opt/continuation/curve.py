@@ -802,20 +802,28 @@ class _Run:
             row[col] = 1.0
             return row, value / self.scale[0 if col == -2 else 1], k, reason
 
+        # the first crossing along the step wins: a requested value before the edge of
+        # the box is placed, then the edge on a later step
+        best = None
         for k, (lo, hi) in self.bounds.items():
             col = -2 if k == self.param else -1
-            val = Xp[col] * self.scale[0 if col == -2 else 1]
-            if val < lo or val > hi:
-                return pin(k, lo if val < lo else hi, "bounds")
+            s = self.scale[0 if col == -2 else 1]
+            v0, v1 = X0[col] * s, Xp[col] * s
+            if v1 < lo or v1 > hi:
+                edge = lo if v1 < lo else hi
+                frac = (edge - v0) / (v1 - v0) if v1 != v0 else 0.0
+                if best is None or frac < best[0]:
+                    best = (frac, k, edge, "bounds")
         for k, values in self.at.items():
             col = -2 if k == self.param else -1
             s = self.scale[0 if col == -2 else 1]
             v0, v1 = X0[col] * s, Xp[col] * s
-            inside = [v for v in values if (v - v0) * (v1 - v) > 0
-                      and abs(v - v0) > 1e-12 * max(1.0, abs(v))]
-            if inside:
-                return pin(k, min(inside, key=lambda v: abs(v - v0)), "at")
-        return None
+            for v in values:
+                if (v - v0) * (v1 - v) > 0 and abs(v - v0) > 1e-12 * max(1.0, abs(v)):
+                    frac = (v - v0) / (v1 - v0)
+                    if best is None or frac < best[0]:
+                        best = (frac, k, v, "at")
+        return None if best is None else pin(*best[1:])
 
     def _at(self, X0, t, s, full=False):
         """Corrector solution at arclength ``s`` from ``X0`` along ``t``: ``(X, sol)``."""
