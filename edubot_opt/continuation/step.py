@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from edubot_opt.continuation.branch import BranchPoint, ContinuationOptions
-from edubot_opt.core import signals
+from edubot_opt.core import kernels, signals
 from edubot_opt.core.errors import ModelError
 from edubot_opt.orbit.solve import GaitSolution, GaitSolver
 from edubot_opt.orbit.transcription import guess_from_simulation
@@ -39,12 +39,14 @@ class Corrector:
         # 2-D slices: a 1x1 MX sliced linearly to nothing is 1x0, not 0x1 (one parameter)
         Pm = ca.vertcat(P[:index, 0], mu * scale, P[index + 1:, 0])
         g_mu = ca.substitute([bvp.g], [P], [Pm])[0]
+        g_nlp = ca.substitute([bvp.compact_g], [P], [Pm])[0]  # same values, compact C code
         wp, mup, tw, tmu = ca.MX.sym("wp", n), ca.MX.sym("mup"), ca.MX.sym("tw", n), ca.MX.sym("tm")
         arc = ca.dot(tw, w - wp) + tmu * (mu - mup)
         x = ca.vertcat(w, mu)
         pp = ca.vertcat(P, wp, mup, tw, tmu)
-        nlp = {"x": x, "p": pp, "f": 0, "g": ca.vertcat(g_mu, arc)}
-        self.nlp = ca.nlpsol("arclength", "ipopt", nlp, solver.ipopt_options)
+        nlp = {"x": x, "p": pp, "f": 0, "g": ca.vertcat(g_nlp, arc)}
+        self.nlp = kernels.nlpsol("arclength", nlp, solver.ipopt_options,
+                                  ("Corrector", index), solver.options.kernel)
         self.jac = ca.Function("arc_jac", [x, P], [ca.jacobian(g_mu, x), g_mu])
         lb, ub = bvp.bounds()
         self.lbx, self.ubx = np.append(lb, -np.inf), np.append(ub, np.inf)

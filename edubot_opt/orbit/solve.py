@@ -26,11 +26,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
-import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from edubot_opt.core import signals
+from edubot_opt.core import kernels, signals
 from edubot_opt.core.cache import FunctionCache
 from edubot_opt.core.errors import ModelError, OptionError
 from edubot_opt.core.jsonio import to_jsonable
@@ -124,6 +123,14 @@ class SolveOptions:
         under a second and the largest period-n BVPs a few seconds; a solve still
         iterating after a minute is lost (it ends as ``IPOPT_FAILED``, the message
         naming the limit and the model's fastest time scale).
+    kernel
+        How IPOPT evaluates the NLP functions (:mod:`edubot_opt.core.kernels`):
+        ``'auto'`` compiled C code when it is in the kernel cache, else the CasADi
+        VM while the kernel is built in a background process (later solves switch
+        to it); ``'vm'`` always the VM; ``'compiled'`` builds the kernel first if
+        needed (waiting for the compiler; :class:`~edubot_opt.core.kernels.KernelError`
+        if there is none). Both evaluate the same functions: solutions agree to
+        IPOPT's tolerance.
     """
 
     tol: float = 1e-12
@@ -136,6 +143,7 @@ class SolveOptions:
     hessian: str = "auto"
     unfolding_tol: float = 1e-8
     max_wall_time: float = 60.0
+    kernel: str = "auto"
 
     def __post_init__(self) -> None:
         o = "SolveOptions"
@@ -149,6 +157,7 @@ class SolveOptions:
         check_range(o, "unfolding_tol", self.unfolding_tol, 0.0, 1.0)
         check_choice(o, "hessian", self.hessian, ("auto", "exact", "limited-memory"))
         check_range(o, "max_wall_time", self.max_wall_time, 0.0, 1e6, lower_strict=True)
+        check_choice(o, "kernel", self.kernel, kernels.KERNEL_MODES)
 
 
 @dataclass(frozen=True)
@@ -397,7 +406,9 @@ class GaitSolver:
     bvp
         The :class:`~edubot_opt.orbit.transcription.ShootingBVP`.
     solver
-        The CasADi IPOPT solver of the gait NLP.
+        The IPOPT solver of the gait NLP (a :class:`~edubot_opt.core.kernels.KernelSolver`:
+        called like a CasADi ``nlpsol``; ``solver.kernel`` says whether it runs
+        compiled code or the VM).
     ipopt_options
         Options the solver was built with (a copy; for related NLPs on the same BVP).
     cache
@@ -419,7 +430,9 @@ class GaitSolver:
         self.options = options or SolveOptions()
         self.bvp = bvp = ShootingBVP(system, sequence, transcription, energy, nodes)
         self.cache = FunctionCache(f"GaitSolver {bvp.schedule.word}")
-        nlp = {"x": bvp.unknowns, "p": bvp.params, "f": 0, "g": bvp.g}
+        # the mapaccum form of the residual: expanded for the VM it is the same SX graph
+        # as bvp.g; compiled, its C code stays small
+        nlp = {"x": bvp.unknowns, "p": bvp.params, "f": 0, "g": bvp.compact_g}
         hess = self.options.hessian
         if hess == "auto":
             hess = "limited-memory" if bvp.g.shape[0] == bvp.layout.size else "exact"
@@ -428,6 +441,9 @@ class GaitSolver:
             "print_time": False,
             "error_on_fail": False,
             "show_eval_warnings": False,  # IPOPT backs off from NaN trial points by itself
+            # no multipliers of the parameter bounds: nobody reads them, and they cost a
+            # reverse sweep through the whole flow after every solve
+            "calc_lam_p": False,
             "ipopt": {
                 "print_level": self.options.print_level,
                 "sb": "yes",
@@ -440,7 +456,8 @@ class GaitSolver:
                 "bound_relax_factor": 0.0,
             },
         }
-        self.solver = ca.nlpsol("gait", "ipopt", nlp, self._ipopt_opts)
+        self.solver = kernels.nlpsol("gait", nlp, self._ipopt_opts, ("GaitSolver",),
+                                     self.options.kernel)
         self.lbx, self.ubx = bvp.bounds()
 
     @property

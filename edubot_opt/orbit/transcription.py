@@ -44,7 +44,8 @@ from edubot_opt.sim.tableau import rk_step
 
 __all__ = [
     "TranscriptionOptions", "Schedule", "ShootingBVP", "GuessTrajectory", "SegmentSamples",
-    "rk_step_function", "rk_flow", "flow_function", "accumulated_flow", "choose_nodes",
+    "rk_step_function", "rk_flow", "flow_function", "accumulated_flow", "end_flow",
+    "choose_nodes",
 ]
 
 
@@ -170,6 +171,26 @@ def accumulated_flow(system: HybridSystem, mode: str, steps: int,
                            ["xf"])
 
     return system.cache.get(("rk_accumulated", mode, steps, energy), build)
+
+
+def end_flow(system: HybridSystem, mode: str, steps: int,
+             energy: str | None = None) -> ca.Function:
+    """``F(x0, T, [p; lam]) -> x(T)`` of ``mode`` as a ``mapaccum`` of ``steps`` RK steps.
+
+    The values of :func:`flow_function` (the same step, evaluated step after
+    step), as an ``MX`` graph of one step function: compact generated code for
+    compiled kernels. Kept in ``system.cache`` under
+    ``('rk_end_mapaccum', mode, steps, energy)``.
+    """
+
+    def build() -> ca.Function:
+        _, step = _rhs_and_step(system, mode, energy)
+        x0, T = ca.MX.sym("x0", system.nx), ca.MX.sym("T")
+        p = ca.MX.sym("p", system.np + 1)
+        X = step.mapaccum("rk_steps", steps)(x0, p, T / steps)
+        return ca.Function("rk_flow", [x0, T, p], [X[:, -1]], ["x0", "T", "p"], ["xf"])
+
+    return system.cache.get(("rk_end_mapaccum", mode, steps, energy), build)
 
 
 @dataclass(frozen=True)
@@ -510,6 +531,21 @@ class ShootingBVP:
 
         w = ca.MX.sym("w", L.size)
         P = ca.MX.sym("P", self.n_params)
+        self._w, self._P = w, P
+        self.g, labels, ends = self._residual(self._flows)
+        self.g_labels = tuple(labels)
+        if self.g.shape[0] != L.size:
+            raise ModelError(
+                f"internal: {self.g.shape[0]} equations for {L.size} unknowns"
+            )  # pragma: no cover
+        self.residual = ca.Function("residual", [w, P], [self.g], ["w", "P"], ["g"])
+        self.ends = ca.Function("ends", [w, P], [ca.horzcat(*ends)], ["w", "P"], ["xe"])
+
+    def _residual(self, flows: Mapping[str, ca.Function]):
+        """``(g, labels, ends)`` of the BVP with the shooting flow ``flows[mode]``."""
+        system, sch, L, opt = self.system, self.schedule, self.layout, self.options
+        w, P = self._w, self._P
+        nx = system.nx
         pm = P[: system.np]
         pl = ca.vertcat(pm, L.lam(w))
         sec = system.require_section()
@@ -526,7 +562,7 @@ class ShootingBVP:
             labels += [f"segment {j} ({m}): start after {sch.events[j]}"] * nx
             K = L.nodes[j]
             for k in range(K):
-                xe = self._flows[m](L.X(w, j, k), T[j] / K, pl)
+                xe = flows[m](L.X(w, j, k), T[j] / K, pl)
                 if k < K - 1:
                     g.append(L.X(w, j, k + 1) - xe)
                     labels += [f"segment {j} ({m}): continuity at node {k + 1}"] * nx
@@ -539,18 +575,27 @@ class ShootingBVP:
         close = sym_f(ends[-1], pm) if sym_f is not None else ends[-1]
         g.append(close - z0)
         labels += [f"closing condition ({opt.closing}) on {n}" for n in system.state_names]
-        if energy is not None:
-            g.append(system.output(sec.pre_mode, energy)(z0, pm) - P[system.np])
+        if self.energy is not None:
+            g.append(system.output(sec.pre_mode, self.energy)(z0, pm) - P[system.np])
             labels.append("energy at the start")
-        self.g_labels = tuple(labels)
-        self._w, self._P = w, P
-        self.g = ca.vertcat(*g)
-        if self.g.shape[0] != L.size:
-            raise ModelError(
-                f"internal: {self.g.shape[0]} equations for {L.size} unknowns"
-            )  # pragma: no cover
-        self.residual = ca.Function("residual", [w, P], [self.g], ["w", "P"], ["g"])
-        self.ends = ca.Function("ends", [w, P], [ca.horzcat(*ends)], ["w", "P"], ["xe"])
+        return ca.vertcat(*g), labels, ends
+
+    @property
+    def compact_g(self) -> ca.MX:
+        """:attr:`g` with each flow a ``mapaccum`` of one RK step instead of its unrolled graph.
+
+        The same residual in the same symbols (expanded to SX it is the same graph
+        as :attr:`g`, evaluated bit for bit alike), but its derivatives stay
+        ``mapaccum`` calls of the step's derivatives: generated C code a few
+        hundred times smaller than that of :attr:`g`, for compiled NLP kernels
+        (:mod:`edubot_opt.core.kernels`). Cached.
+        """
+        def build() -> ca.MX:
+            flows = {m: end_flow(self.system, m, self.options.steps_per_node, self.energy)
+                     for m in self._flows}
+            return self._residual(flows)[0]
+
+        return self.cache.get(("compact_g",), build)
 
     # ------------------------------------------------------- public symbols
     @property
