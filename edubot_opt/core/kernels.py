@@ -392,6 +392,7 @@ class KernelSolver:
         self._fn: ca.Function | None = None
         self._job: ca.Function | None = None  # the NLP while a build may still come
         self._kind = "vm"
+        self._proc: subprocess.Popen | None = None  # the build this solver started
         self.key: str | None = None
         self.folder = None if mode == "vm" else cache_dir()
         if mode == "vm" or (self.folder is None and mode == "auto"):
@@ -405,8 +406,10 @@ class KernelSolver:
         fn = _nlp_function(nlp)
         self.key = kernel_key(fn, self._opts, key_extra, self._cc or ["none"])
         st = status(self.folder, self.key)
-        if st is KernelStatus.READY and self._load():
-            return
+        if st is KernelStatus.READY:
+            if self._load():
+                return
+            st = status(self.folder, self.key)  # recorded as failed
         if mode == "compiled":
             self._build_and_wait(fn)
             return
@@ -442,12 +445,20 @@ class KernelSolver:
         return self._fn.stats()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Wait for a pending build (``timeout`` s); whether the compiled kernel now runs."""
+        """Wait for a pending build (``timeout`` s); whether the compiled kernel now runs.
+
+        A build this solver started is also waited for to exit (it removes its
+        lock and temporary files after publishing).
+        """
         t_end = None if timeout is None else time.monotonic() + timeout
         while self.pending and (t_end is None or time.monotonic() < t_end):
             self._poll()
             if self.pending:
                 time.sleep(0.02)
+        if self._proc is not None and not self.pending:
+            left = None if t_end is None else max(t_end - time.monotonic(), 0.0)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self._proc.wait(timeout=left)
         return self._kind == "compiled"
 
     def __repr__(self) -> str:
@@ -463,7 +474,7 @@ class KernelSolver:
             self._job = None
             return
         if _running() == 0:
-            _spawn(self.folder, self.key, self._job, self._opts, self._cc)
+            self._proc = _spawn(self.folder, self.key, self._job, self._opts, self._cc)
 
     def _poll(self) -> None:
         """The cheap check before a call: switch to the kernel once it is ready."""
@@ -501,6 +512,9 @@ class KernelSolver:
         while True:
             st = status(self.folder, self.key)
             if st is KernelStatus.READY:
+                if proc is not None:
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        proc.wait(timeout=60.0)  # it removes its lock and temporary files
                 if self._load():
                     return
                 continue  # recorded as failed: the next status says so
