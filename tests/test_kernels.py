@@ -14,6 +14,7 @@ computed from the Jacobian rather than from a printed difference.
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -36,10 +37,28 @@ SEQ = ("impact", "impact")
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
-    """A private kernel cache folder."""
+    """A private, empty kernel cache folder."""
     monkeypatch.setenv(kernels.ENV_CACHE, str(tmp_path))
     monkeypatch.delenv("CC", raising=False)
     return tmp_path / "kernels"
+
+
+@pytest.fixture(scope="module")
+def ball_kernel(tmp_path_factory):
+    """A folder holding the compiled kernel of the bouncing-ball gait NLP (built once)."""
+    root = tmp_path_factory.mktemp("ball_kernel")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(kernels.ENV_CACHE, str(root))
+        mp.delenv("CC", raising=False)
+        assert ball_solver("compiled").solver.kernel == "compiled"
+    return root / "kernels"
+
+
+@pytest.fixture
+def built(cache, ball_kernel):
+    """A private cache folder that already holds the bouncing-ball kernel (copied: new files)."""
+    shutil.copytree(ball_kernel, cache)
+    return cache
 
 
 def ball_guess(solver):
@@ -79,13 +98,14 @@ def test_option_validation():
         kernels.nlpsol("x", {"x": ca.MX.sym("x"), "f": 0, "g": ca.MX.sym("x")}, {}, (), "gcc")
 
 
-def test_compiled_equals_vm_and_key_reused(cache):
+def test_compiled_equals_vm_and_key_reused(built):
+    cache = built
     vm = ball_solver("vm")
     guess = ball_guess(vm)
     p = vm.system.param_vector(P_BALL)
     s_vm = vm.solve(p, guess)
     assert s_vm.success and vm.solver.kernel == "vm" and vm.solver.key is None
-    assert not files(cache, "so")  # 'vm' touches no cache
+    before = sorted(cache.iterdir())
 
     comp = ball_solver("compiled")
     assert comp.solver.kernel == "compiled"
@@ -95,6 +115,7 @@ def test_compiled_equals_vm_and_key_reused(cache):
     assert bound < 1e-10  # the bound is informative (||G^-1|| ~ 5, residuals ~ 1e-13)
     assert np.max(np.abs(s_c.w - s_vm.w)) <= bound
     assert s_c.iterations == s_vm.iterations  # same iterates up to rounding
+    assert sorted(cache.iterdir()) == before  # 'vm' and a cached kernel build nothing
     (so,) = files(cache, "so")
     meta = json.loads(so.with_suffix(".json").read_text())
     assert meta["sha256"] and meta["casadi"] == ca.__version__
@@ -135,7 +156,8 @@ def test_key_changes_with_model_and_options(cache, monkeypatch):
     assert kernels._running() == 0
 
 
-def test_changed_model_is_rebuilt(cache):
+def test_changed_model_is_rebuilt(built):
+    cache = built
     a = ball_solver("compiled")
     b = ball_solver("compiled", transcription=TranscriptionOptions(steps_per_node=6))
     assert a.solver.key != b.solver.key
@@ -166,7 +188,8 @@ def test_background_build_switches_later_solves(cache):
     assert [f.suffix for f in sorted(cache.iterdir())] == [".json", ".so"]
 
 
-def test_corrupt_or_missing_library_falls_back_to_vm(cache):
+def test_corrupt_or_missing_library_falls_back_to_vm(built):
+    cache = built
     ref = ball_solver("compiled")
     key = ref.solver.key
     guess = ball_guess(ref)
@@ -252,7 +275,7 @@ def test_concurrent_builds_of_one_key(cache):
     assert auto.solver.key == key and auto.solver.kernel == "compiled"
 
 
-def test_solve_gait_and_continuation_corrector_use_the_cache(cache):
+def test_solve_gait_and_continuation_corrector_use_the_cache(built):
     sol = solve_gait(bouncing_ball_model(), P_BALL,
                      np.asarray(period_one_orbit(P_BALL, 1)) + [0.02, 0.1],
                      options=SolveOptions(kernel="compiled"))
