@@ -10,9 +10,13 @@ the seed ``q = (hd, th, thd) = (-0.32, 0.02, -0.77)`` on the touchdown section
 * ours, warm: the :class:`~edubot_opt.orbit.solve.GaitSolver` is built beforehand; timed are
   ``discover`` + ``bvp.guess_from_simulation`` + ``solve`` (the full way from the seed) and
   ``solve`` alone (IPOPT plus the built-in verification), best of N after a warm-up;
+  both with the NLP's compiled kernel (``SolveOptions(kernel='compiled')``: built first, and
+  waited for, unless already in the kernel cache, see :mod:`edubot_opt.core.kernels`) and with
+  the CasADi VM (``kernel='vm'``);
 * ours, cold: the same including building the ``GaitSolver`` (CasADi/IPOPT setup), in this
   process and, separately, in a fresh Python process (model construction and first-call
-  compilation of the simulator included, imports reported apart);
+  compilation of the simulator included, imports reported apart), with the kernel cached
+  (``kernel='auto'``, what a user's second run gets) and with the VM;
 * multipliers: ``GaitSolution.floquet()`` on a fresh solution, against one solve;
 * baseline: what a user would write without the toolkit, self-contained below: a hand-written
   ``math``/NumPy right-hand side per regime, ``solve_ivp`` (DOP853, terminal events,
@@ -27,6 +31,8 @@ with edubot_opt's own simulator (an independent right-hand side) at rtol 1e-13. 
 multipliers: Richardson-extrapolated central differences of the reference map.
 Times are best-of wall and CPU (``process_time``) times; the targets use wall times.
 The targets of the issue are checked and printed as met or not; nothing is tuned to meet them.
+The last lines are the issue's table row. The kernel cache is the user's (``EDUBOT_OPT_CACHE``
+sets another folder).
 """
 
 from __future__ import annotations
@@ -49,8 +55,9 @@ from plain_edubot import PlainReturnMap  # noqa: E402
 from scipy.optimize import root  # noqa: E402
 
 from edubot_opt import SimOptions  # noqa: E402
+from edubot_opt.core import kernels  # noqa: E402
 from edubot_opt.orbit.gaits import discover  # noqa: E402
-from edubot_opt.orbit.solve import GaitSolver  # noqa: E402
+from edubot_opt.orbit.solve import GaitSolver, SolveOptions  # noqa: E402
 from edubot_opt.orbit.transcription import TranscriptionOptions  # noqa: E402
 from edubot_opt.sim.returnmap import ReturnMap  # noqa: E402
 
@@ -173,13 +180,14 @@ def ours_setup():
     return system, p
 
 
-def cold_run(args):
+def cold_run(args, kernel="auto"):
     """Model + discover + GaitSolver + guess + solve; returns (solution, {stage: Timing})."""
     c0 = clock()
     system, p = ours_setup()
     g = discover(system, p, Q_SEED)
     c1 = clock()
-    solver = GaitSolver(system, g.sequence, transcription(args))
+    solver = GaitSolver(system, g.sequence, transcription(args),
+                        options=SolveOptions(kernel=kernel))
     c2 = clock()
     sol = solver.solve(p, solver.bvp.guess_from_simulation(g.simulation, p))
     return sol, {"discover": Timing(c1[0] - c0[0], c1[1] - c0[1]),
@@ -189,21 +197,22 @@ def cold_run(args):
 
 def cold_child(args) -> int:
     """Fresh-process cold run (``--cold-child``): print its times as JSON."""
-    sol, times = cold_run(args)
+    sol, times = cold_run(args, args.kernel)
     c0 = clock()
     sol.floquet()
     times["floquet_first"] = since(c0)
     out = {k: [t.wall, t.cpu] for k, t in times.items()}
     out["imports"] = [_T_IMPORTED - _T_START, math.nan]
     out["success"] = bool(sol.success)
+    out["kernel"] = sol.solver.solver.kernel
     out["q0"] = [float(x) for x in sol.q0]
     print(json.dumps(out))
     return 0
 
 
-def fresh_process_cold(args, runs):
+def fresh_process_cold(args, runs, kernel="auto"):
     """Best (by total wall time) of ``runs`` cold runs, each in a new Python process."""
-    cmd = [sys.executable, os.path.abspath(__file__), "--cold-child"]
+    cmd = [sys.executable, os.path.abspath(__file__), "--cold-child", "--kernel", kernel]
     if args.steps_per_node is not None:
         cmd += ["--steps-per-node", str(args.steps_per_node)]
     results = []
@@ -213,7 +222,9 @@ def fresh_process_cold(args, runs):
     best = min(results, key=lambda r: r["total"][0])
     if not best["success"]:
         raise SystemExit(f"fresh-process cold run failed: {best}")
-    return {k: Timing(*best[k]) for k in ("total", "build", "imports", "floquet_first")}
+    out = {k: Timing(*best[k]) for k in ("total", "build", "imports", "floquet_first")}
+    out["kernel"] = best["kernel"]
+    return out
 
 
 def profile_warm(system, p, solver, n=20):
@@ -254,6 +265,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps-per-node", type=int, default=None,
                     help="override TranscriptionOptions.steps_per_node (default: library default)")
     ap.add_argument("--profile", action="store_true", help="also profile the warm path")
+    ap.add_argument("--kernel", default="auto", choices=kernels.KERNEL_MODES,
+                    help=argparse.SUPPRESS)  # of a --cold-child
     ap.add_argument("--cold-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.cold_child:
@@ -274,29 +287,41 @@ def main(argv=None) -> int:
 
     # ------------------------------------------------------------------ ours
     g = discover(system, p, Q_SEED)
-    solver = GaitSolver(system, g.sequence, transcription(args))
+    # the compiled kernel of this NLP: built now (waiting) unless in the kernel cache
+    c0 = clock()
+    solver = GaitSolver(system, g.sequence, transcription(args),
+                        options=SolveOptions(kernel="compiled"))
+    t_kernel = since(c0)
+    solver_vm = GaitSolver(system, g.sequence, transcription(args),
+                           options=SolveOptions(kernel="vm"))
     guess = solver.bvp.guess_from_simulation(g.simulation, p)
     sol = solver.solve(p, guess)
+    sol_vm = solver_vm.solve(p, guess)
     c0 = clock()
     fl = sol.floquet()
     t_floq_first = since(c0)  # includes building the sensitivity functions
 
-    def warm():
-        gg = discover(system, p, Q_SEED)
-        return solver.solve(p, solver.bvp.guess_from_simulation(gg.simulation, p))
+    def warm_timings(slv):
+        """Warm discover + guess + solve, and solve alone (with its IPOPT part)."""
+        def warm():
+            gg = discover(system, p, Q_SEED)
+            return slv.solve(p, slv.bvp.guess_from_simulation(gg.simulation, p))
 
-    t_warm, sol_w = best_of(warm, args.repeats)
+        ipopt_times = []
+
+        def solve_alone():
+            s = slv.solve(p, guess)
+            ipopt_times.append(getattr(s, "solve_time", math.nan))
+            return s
+
+        t_w, s_w = best_of(warm, args.repeats)
+        t_s, s_s = best_of(solve_alone, args.repeats)
+        return t_w, s_w, t_s, s_s, min(ipopt_times)
+
+    t_warm, sol_w, t_solve, sol_s, t_ipopt = warm_timings(solver)
+    t_warm_vm, sol_w_vm, t_solve_vm, sol_s_vm, t_ipopt_vm = warm_timings(solver_vm)
     t_disc, _ = best_of(lambda: discover(system, p, Q_SEED), args.repeats)
     t_guess, _ = best_of(lambda: solver.bvp.guess_from_simulation(g.simulation, p), args.repeats)
-    ipopt_times = []
-
-    def solve_alone():
-        s = solver.solve(p, guess)
-        ipopt_times.append(getattr(s, "solve_time", math.nan))
-        return s
-
-    t_solve, sol_s = best_of(solve_alone, args.repeats)
-    t_ipopt = min(ipopt_times)
 
     floq = []
     for _ in range(args.repeats + 1):  # fresh solutions: floquet() is cached per solution
@@ -306,10 +331,18 @@ def main(argv=None) -> int:
         floq.append(since(c0))
     t_floq = Timing(min(t.wall for t in floq[1:]), min(t.cpu for t in floq[1:]))
 
-    cold = [cold_run(args) for _ in range(args.cold_repeats)]
-    cold_best = min((c[1] for c in cold), key=lambda c: c["total"].wall)
-    t_cold = cold_best["total"]
-    fresh = None if args.no_subprocess else fresh_process_cold(args, args.cold_repeats)
+    def cold_best(kernel):
+        runs = [cold_run(args, kernel) for _ in range(args.cold_repeats)]
+        best = min(runs, key=lambda c: c[1]["total"].wall)
+        return best[1], best[0].solver.solver.kernel
+
+    cold_c, cold_c_kernel = cold_best("auto")  # the kernel is cached by now
+    cold_v, _ = cold_best("vm")
+    t_cold = cold_c["total"]
+    fresh = fresh_vm = None
+    if not args.no_subprocess:
+        fresh = fresh_process_cold(args, args.cold_repeats, "auto")
+        fresh_vm = fresh_process_cold(args, args.cold_repeats, "vm")
 
     # -------------------------------------------------------------- baseline
     x_base, nfev_base, r_base = baseline_fixed_point(PARAMS, Q_SEED)
@@ -320,6 +353,8 @@ def main(argv=None) -> int:
                                      args.base_repeats)
 
     # -------------------------------------------------------------- accuracy
+    dw_kernel = float(np.max(np.abs(sol.w - sol_vm.w)))
+    build_note = "kernel loaded from the cache" if t_kernel.wall < 1.0 else "kernel built now"
     err_ours = float(np.max(np.abs(sol.q0 - q_ref)))
     err_warm = float(np.max(np.abs(sol_w.q0 - q_ref)))
     err_base = float(np.max(np.abs(x_base - q_ref)))
@@ -360,19 +395,29 @@ def main(argv=None) -> int:
     row("residual (max constraint violation)", sol.residual, "10.2e")
     row("error_estimate (vs adaptive sim at 1e-13)", sol.error_estimate, "10.2e")
     row("error vs reference (max norm)", err_ours, "10.2e")
-    trow("warm: discover + guess + solve", t_warm)
+    row("compiled vs VM solution, max |w_c - w_vm|", dw_kernel, "10.2e",
+        "(rounding; both residuals <= tol)")
+    trow(f"compiled kernel: GaitSolver({build_note})", t_kernel)
+    for label, tw, ts, ti in (("compiled kernel", t_warm, t_solve, t_ipopt),
+                              ("CasADi VM", t_warm_vm, t_solve_vm, t_ipopt_vm)):
+        print(f"  {label}:")
+        trow("warm: discover + guess + solve", tw)
+        trow("  solve (IPOPT + verification)", ts)
+        row("    of which IPOPT (GaitSolution.solve_time)", ms * ti, "10.3f")
+        row("    of which verification and the rest", ms * (ts.wall - ti), "10.3f")
     trow("  discover (one simulated return)", t_disc)
     trow("  guess_from_simulation", t_guess)
-    trow("  solve (IPOPT + verification)", t_solve)
-    row("    of which IPOPT (GaitSolution.solve_time)", ms * t_ipopt, "10.3f")
-    row("    of which verification and the rest", ms * (t_solve.wall - t_ipopt), "10.3f")
-    trow("cold, in process (GaitSolver built each run)", t_cold)
-    trow("  building the GaitSolver", cold_best["build"])
-    if fresh is not None:
-        trow("cold, fresh process (after imports)", fresh["total"])
-        row("  imports (numpy, scipy, casadi, edubot_opt)", ms * fresh["imports"].wall, "10.3f")
-        trow("  building the GaitSolver", fresh["build"])
-        trow("  first floquet() in that process", fresh["floquet_first"])
+    for label, cb, fr in ((f"kernel {cold_c_kernel} (cached)", cold_c, fresh),
+                          ("CasADi VM", cold_v, fresh_vm)):
+        print(f"  cold, {label}:")
+        trow("cold, in process (GaitSolver built each run)", cb["total"])
+        trow("  building the GaitSolver", cb["build"])
+        if fr is not None:
+            trow(f"cold, fresh process (after imports; {fr['kernel']})", fr["total"])
+            row("  imports (numpy, scipy, casadi, edubot_opt)", ms * fr["imports"].wall,
+                "10.3f")
+            trow("  building the GaitSolver", fr["build"])
+            trow("  first floquet() in that process", fr["floquet_first"])
     trow("multipliers: floquet(), warm", t_floq)
     trow("multipliers: first floquet() on a new solver", t_floq_first)
     print()
@@ -396,9 +441,11 @@ def main(argv=None) -> int:
           f"{REF_RTOL:g}, Richardson on steps {2 * REF_FD_STEP:g}, {REF_FD_STEP:g}, "
           f"{REF_FD_STEP / 2:g})")
     print()
-    ratios = [("warm (discover + guess + solve)", t_base, t_warm),
-              ("warm, solve alone", t_base, t_solve),
-              ("cold, in process", t_base, t_cold)]
+    ratios = [("warm (discover + guess + solve), compiled", t_base, t_warm),
+              ("warm (discover + guess + solve), VM", t_base, t_warm_vm),
+              ("warm, solve alone, compiled", t_base, t_solve),
+              ("warm, solve alone, VM", t_base, t_solve_vm),
+              ("cold, in process (kernel cached)", t_base, t_cold)]
     if fresh is not None:
         ratios.append(("cold, fresh process (imports excluded)", t_base, fresh["total"]))
     ratios.append(("multipliers (baseline FD / floquet())", t_base_mult, t_floq))
@@ -408,12 +455,14 @@ def main(argv=None) -> int:
     print()
 
     ratio_warm = t_base / t_warm
+    ratio_warm_vm = t_base / t_warm_vm
     acc_ok = err_ours <= err_base + ref_unc  # differences below the reference's uncertainty
     checks = [
         (f"error <= {ERR_MAX:g} (ours {err_ours:.1e}, warm run {err_warm:.1e}, "
          f"baseline {err_base:.1e})", max(err_ours, err_warm) <= ERR_MAX and err_base <= ERR_MAX),
         (f"ours converged and admissible (success = {sol.success})",
-         bool(sol.success and sol_w.success and sol_s.success)),
+         bool(sol.success and sol_w.success and sol_s.success and sol_vm.success
+              and sol_w_vm.success and sol_s_vm.success)),
         (f"warm >= {TARGET_SPEEDUP:g}x faster than the baseline (wall {ratio_warm:.1f}x, "
          f"cpu {t_base.cpu / t_warm.cpu:.1f}x)", ratio_warm >= TARGET_SPEEDUP),
         (f"  at equal or better accuracy (ours {err_ours:.1e} vs baseline {err_base:.1e}, "
@@ -426,6 +475,18 @@ def main(argv=None) -> int:
     print("targets (judged on wall time)")
     for text, ok in checks:
         print(f"  [{'MET' if ok else 'NOT MET':7s}] {text}")
+
+    print()
+    print("issue 14, table row: damped dominant gait, warm, verified (this benchmark)")
+    print(f"  {'':18s} {'ours ms':>9s} {'baseline ms':>12s} {'ratio':>8s}  target")
+    for label, tw, r in (("compiled kernel", t_warm, ratio_warm),
+                         ("CasADi VM", t_warm_vm, ratio_warm_vm)):
+        verdict = "met" if r >= TARGET_SPEEDUP and acc_ok else "not met"
+        print(f"  {label:18s} {ms * tw.wall:9.1f} {ms * t_base.wall:12.1f} {r:7.1f}x  "
+              f">= {TARGET_SPEEDUP:g}x: {verdict}")
+    if fresh is not None:
+        print(f"  cold, fresh process (after imports): kernel cached {ms * fresh['total'].wall:.0f}"
+              f" ms, VM {ms * fresh_vm['total'].wall:.0f} ms")
 
     if args.profile:
         profile_warm(system, p, solver)
