@@ -284,16 +284,30 @@ def test_solve_gait_and_continuation_corrector_use_the_cache(built):
 
     corr = Corrector(sol.solver, sol.system.parameter_names.index("A"), 1.0)
     assert corr.nlp.kernel == "compiled" and corr.nlp.key != sol.solver.solver.key
+    # the scale is an NLP parameter: every start value shares the kernel
+    other = Corrector(sol.solver, sol.system.parameter_names.index("A"), 0.3)
+    assert other.nlp.key == corr.nlp.key and other.nlp.kernel == "compiled"
     n = sol.bvp.layout.size
     t = np.zeros(n + 1)
     t[-1] = 1.0  # arclength along the parameter: mu fixed at the prediction
     P = sol.bvp.nlp_params(sol.params)
-    w, mu, g, stats = corr.correct(P, sol.w, P_BALL["A"], t)
-    assert ipopt_converged(stats["return_status"])
-    r = float(np.max(np.abs(g)))
-    # the arclength row fixes mu at A (to rounding): the same orbit
-    assert r <= 1e-12 and mu == pytest.approx(P_BALL["A"], abs=1e-14)
-    assert np.max(np.abs(w - sol.w)) <= agreement_bound(sol, sol, r)
+    for c in (corr, other):
+        w, mu_s, g, stats = c.correct(P, sol.w, P_BALL["A"] / c.scale, t)
+        assert ipopt_converged(stats["return_status"])
+        r = float(np.max(np.abs(g)))
+        # the arclength row fixes mu at A (to rounding): the same orbit
+        assert r <= 1e-12 and mu_s * c.scale == pytest.approx(P_BALL["A"], abs=1e-14)
+        assert np.max(np.abs(w - sol.w)) <= agreement_bound(sol, sol, r)
+
+
+def test_least_recently_used_kernels_are_pruned(tmp_path):
+    for i, key in enumerate(("a", "b", "c")):
+        (tmp_path / f"{key}.so").write_bytes(b"x")
+        (tmp_path / f"{key}.json").write_text("{}")
+        os.utime(tmp_path / f"{key}.json", (1e9 + i, 1e9 + i))
+    kernels._prune(tmp_path, keep=2)
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["b.json", "b.so", "c.json", "c.so"]
+    assert kernels.status(tmp_path, "a") is kernels.KernelStatus.ABSENT
 
 
 @pytest.mark.slow

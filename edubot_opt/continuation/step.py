@@ -39,11 +39,15 @@ class Corrector:
         # 2-D slices: a 1x1 MX sliced linearly to nothing is 1x0, not 0x1 (one parameter)
         Pm = ca.vertcat(P[:index, 0], mu * scale, P[index + 1:, 0])
         g_mu = ca.substitute([bvp.g], [P], [Pm])[0]
-        g_nlp = ca.substitute([bvp.compact_g], [P], [Pm])[0]  # same values, compact C code
+        # the NLP: compact C code, and the scale a parameter, so that one compiled kernel
+        # serves every start value (the same products mu * scale as in g_mu)
+        sc = ca.MX.sym("scale")
+        g_nlp = ca.substitute([bvp.compact_g], [P],
+                              [ca.vertcat(P[:index, 0], mu * sc, P[index + 1:, 0])])[0]
         wp, mup, tw, tmu = ca.MX.sym("wp", n), ca.MX.sym("mup"), ca.MX.sym("tw", n), ca.MX.sym("tm")
         arc = ca.dot(tw, w - wp) + tmu * (mu - mup)
         x = ca.vertcat(w, mu)
-        pp = ca.vertcat(P, wp, mup, tw, tmu)
+        pp = ca.vertcat(P, wp, mup, tw, tmu, sc)
         nlp = {"x": x, "p": pp, "f": 0, "g": ca.vertcat(g_nlp, arc)}
         self.nlp = kernels.nlpsol("arclength", nlp, solver.ipopt_options,
                                   ("Corrector", index), solver.options.kernel)
@@ -78,7 +82,7 @@ class Corrector:
         lbx = self.lbx.copy()
         if relax_durations:
             lbx[self.solver.bvp.layout.i_T] = -np.inf
-        pp = np.concatenate([base_P, w_pred, [mu_pred], t[:-1], [t[-1]]])
+        pp = np.concatenate([base_P, w_pred, [mu_pred], t[:-1], [t[-1], self.scale]])
         x0 = np.append(w_pred, mu_pred)
         sol = self.nlp(x0=x0, p=pp, lbx=lbx, ubx=self.ubx, lbg=0, ubg=0)
         signals.check()  # IPOPT may have swallowed a Ctrl-C

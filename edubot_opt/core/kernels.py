@@ -29,6 +29,9 @@ Files per key: ``KEY.so`` (the library), ``KEY.json`` (its checksum, written
 after it: the ready marker), ``KEY.failed`` (why it cannot be built),
 ``KEY.lock`` (a build is running; taken with ``O_EXCL``, so two processes
 never build the same key twice; a lock whose process is gone is taken over).
+A folder keeps the :data:`MAX_KERNELS` most recently used kernels. A library
+is never rewritten in place (a process that loaded it would crash): it is
+replaced or deleted, and deleting the whole folder is always safe.
 
 Environment: ``EDUBOT_OPT_CACHE`` is the cache root (kernels in its
 ``kernels`` folder; default ``$XDG_CACHE_HOME/edubot_opt`` or
@@ -75,6 +78,9 @@ ENV_CACHE = "EDUBOT_OPT_CACHE"
 CFLAGS = ("-O1", "-fPIC", "-shared")
 #: a build still holding its lock after this many seconds is presumed dead
 STALE_LOCK_S = 3600.0
+#: kernels kept per cache folder (the least recently used beyond it are deleted after a
+#: build; an EduBot gait kernel is about 1 MB)
+MAX_KERNELS = 64
 #: format of the cache entries (part of every key)
 _FORMAT = "edubot_opt kernel 1"
 #: top-level nlpsol options that change nothing in the generated code
@@ -233,6 +239,22 @@ def failure_reason(folder: Path | None, key: str) -> str | None:
         return None
 
 
+def _prune(folder: Path, keep: int = MAX_KERNELS) -> None:
+    """Delete the least recently used kernels beyond ``keep`` (marker first, then library)."""
+    entries = []
+    for meta in folder.glob("*.json"):
+        with contextlib.suppress(OSError):
+            entries.append((meta.stat().st_mtime, meta))
+    entries.sort(reverse=True)
+    for _, meta in entries[keep:]:
+        # a process that loaded the library keeps its mapping; one that reads the marker
+        # after this finds the key absent and builds it again
+        with contextlib.suppress(OSError):
+            meta.unlink()
+        with contextlib.suppress(OSError):
+            meta.with_suffix(".so").unlink()
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -273,7 +295,7 @@ def _spawn(folder: Path, key: str, fn: ca.Function, opts: dict, cc: list[str]
         proc = subprocess.Popen(
             [sys.executable, "-m", "edubot_opt.core.kernels", str(job)],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            start_new_session=True, close_fds=True, env=env, cwd=str(folder))
+            start_new_session=True, close_fds=True, env=env, cwd=pkg_root)
     except OSError as exc:
         with contextlib.suppress(OSError):
             job.unlink()
@@ -353,6 +375,7 @@ def build(job_path: str | os.PathLike) -> int:
             "sha256": sha, "casadi": ca.__version__, "cc": job["cc"], "cflags": job["cflags"],
             "c_bytes": c_file.stat().st_size, "build_s": time.perf_counter() - t0,
             "time": time.time()}))
+        _prune(folder)
         return 0
     except KeyboardInterrupt:
         return 130
@@ -498,8 +521,12 @@ class KernelSolver:
                 raise OSError(f"{p['so']} does not match its checksum")
             fn = ca.nlpsol(self.name, "ipopt", str(p["so"]), _load_options(self._opts))
         except (OSError, ValueError, RuntimeError) as exc:
+            if isinstance(exc, FileNotFoundError) and not p["json"].exists():
+                return False  # pruned meanwhile: absent, not broken
             _record_failure(self.folder, self.key, f"cannot load the kernel: {exc}")
             return False
+        with contextlib.suppress(OSError):
+            os.utime(p["json"])  # recently used: kept by _prune
         self._fn, self._kind = fn, "compiled"
         return True
 

@@ -454,6 +454,15 @@ class GaitSolver:
                 "max_wall_time": self.options.max_wall_time,
                 "mu_strategy": "adaptive",
                 "bound_relax_factor": 0.0,
+                # the guess (a simulated orbit, a continuation prediction) is close: the
+                # default push of 1e-2 off the duration bounds moved short segments away
+                # from it and cost an iteration (4 -> 3 on the dominant EduBot gait)
+                "bound_push": 1e-8,
+                "bound_frac": 1e-8,
+                # f = 0, square: the scaling computed from the constraint Jacobian at x0 cost
+                # one more Jacobian evaluation and changed no iterate count; residuals are
+                # judged unscaled (constr_viol_tol, SolveOptions.tol) either way
+                "nlp_scaling_method": "none",
             },
         }
         self.solver = kernels.nlpsol("gait", nlp, self._ipopt_opts, ("GaitSolver",),
