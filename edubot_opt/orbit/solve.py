@@ -441,7 +441,7 @@ class GaitSolver:
             "print_time": False,
             "error_on_fail": False,
             "show_eval_warnings": False,  # IPOPT backs off from NaN trial points by itself
-            # no multipliers of the parameter bounds: nobody reads them, and they cost a
+            # no multipliers of the parameters: edubot_opt reads none, and they cost a
             # reverse sweep through the whole flow after every solve
             "calc_lam_p": False,
             "ipopt": {
