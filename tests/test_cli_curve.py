@@ -197,7 +197,7 @@ def test_pd_curve_from_a_branch_file_is_the_closed_form(capsys, tmp_path, ball_b
     # 0.54 is placed although the step that reaches it would also leave the box
     assert [s["type"] for s in doc["special_points"]] == ["user", "user", "end"]
     # --values: points placed exactly on the requested e, on the closed form
-    for user, e in zip(doc["special_points"][:2], (0.52, 0.54)):
+    for user, e in zip(doc["special_points"][:2], (0.52, 0.54), strict=True):
         assert user["param2"] == pytest.approx(e, abs=1e-12)
         assert abs(user["param"] - pd_amplitude({"e": e})) < TOL
     assert doc["units"]["A"] == "m"
