@@ -28,7 +28,6 @@ from enum import Enum
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from edubot_opt.core import signals
 from edubot_opt.core.cache import FunctionCache
@@ -37,7 +36,8 @@ from edubot_opt.core.jsonio import to_jsonable
 from edubot_opt.core.validate import check_choice, check_number, check_range, check_vector
 from edubot_opt.model.hybrid import HybridSystem
 from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
-from edubot_opt.sim.simulate import SimOptions, SimStatus, bounded_rhs, compiled, simulate
+from edubot_opt.orbit.verify import guard_firing, segment_states, verify_orbit
+from edubot_opt.sim.simulate import SimOptions, compiled, simulate
 
 __all__ = [
     "SolveOptions", "GaitSolver", "GaitSolution", "GaitStatus", "Admissibility",
@@ -558,16 +558,12 @@ def segment_margins(system: HybridSystem, bvp: ShootingBVP, w, p, j: int, opt: S
     tr = bvp.schedule.transitions[j + 1]
     Tj = float(parts["T"][j])
     c = compiled(system, m)
-    c.rhs.set(1, p)
     c.guards.set(1, p)
-    rhs = bounded_rhs(lambda y: c.rhs(y, None), f"segment {j} ({m}): re-simulation")
-    with np.errstate(all="ignore"):  # bounded_rhs reports a diverging flow once
-        sol = solve_ivp(rhs, (0.0, max(Tj, 1e-300)), parts["X"][j][0], method="DOP853",
-                        rtol=opt.verify_rtol, atol=opt.verify_rtol * 1e-2, dense_output=True)
-    if sol.status != 0:
-        raise ArithmeticError(f"segment {j} ({m}): re-simulation failed: {sol.message}")
-    ts = np.linspace(0.0, Tj, opt.dense_points)
-    xs = sol.sol(ts).T
+    try:
+        xs = segment_states(system, m, parts["X"][j][0], max(Tj, 0.0), p, opt.dense_points,
+                            opt.verify_rtol)
+    except ArithmeticError as exc:
+        raise ArithmeticError(f"segment {j} ({m}): re-simulation failed: {exc}") from None
     G = np.array([np.array(c.guards(x, None)) for x in xs])
     names = [t.name for t in c.transitions] + [t.name for t in c.terminals]
     margins = {}
@@ -591,7 +587,7 @@ def segment_margins(system: HybridSystem, bvp: ShootingBVP, w, p, j: int, opt: S
     dom = system.function("domain", m)
     dmin = math.inf
     if dom.nnz_out(0):
-        dmin = float(np.min(np.asarray(dom.map(len(ts))(xs.T, p))))
+        dmin = float(np.min(np.asarray(dom.map(len(xs))(xs.T, p))))
     return xs, margins, dmin
 
 
@@ -639,18 +635,10 @@ def check_admissibility_fast(
         X, G, D = samples[j].X, samples[j].G, samples[j].D
         names = [t.name for t in system.transitions_from(m)] + [t.name for t in system.terminals]
         for k, name in enumerate(names):
-            # a guard fires where direction * guard goes from <= 0 to > 0; the final
-            # crossing of the scheduled guard is its event
-            g = G[k, :-1] if name == tr.name else G[k]
-            if abs(g[0]) <= opt.domain_tol:
-                # starting on zero and moving in its direction (a self-transition with the
-                # identity reset): it cannot fire before it is back on its non-firing side
-                back = np.nonzero(g[1:] <= 0)[0]
-                first = back[0] + 1 if len(back) else len(g)
-                g = np.concatenate([g[:1], np.minimum(g[1:first], 0.0), g[first:]])
-            fired = np.nonzero((g[:-1] <= 0) & (g[1:] > opt.domain_tol))[0]
-            if len(fired):
-                val = float(np.max(g[fired[0] + 1:]))
+            # the final crossing of the scheduled guard is its event
+            hit = guard_firing(G[k], name == tr.name, opt.domain_tol)
+            if hit is not None:
+                val = hit[1]
                 what = "its scheduled event" if name == tr.name else "unscheduled guard"
                 return Admissibility(False, f"segment {j} ({m}): {what} {name} fires inside "
                                      f"the segment (margin {val:.3g})", j,
@@ -676,48 +664,17 @@ def check_admissibility_fast(
 def check_admissibility(
     system: HybridSystem, bvp: ShootingBVP, w, p, opt: SolveOptions
 ) -> Admissibility:
-    """Admissibility and error estimate against an independent adaptive simulation.
+    """Admissibility and error estimate against an independent adaptive integration.
 
     First the fine-grid check of :func:`check_admissibility_fast` (durations,
     every guard and terminal condition, domains, unfolding parameter); then the
-    orbit is simulated from ``z0`` by the event-driven simulator at
-    ``verify_rtol``: it must fire exactly the scheduled events, and the
-    distance between its section state and the BVP's is the error estimate.
+    orbit is integrated from ``z0`` through the scheduled resets by an adaptive
+    multistep method at ``verify_rtol`` (:func:`edubot_opt.orbit.verify.verify_orbit`):
+    it must follow the schedule (no other guard firing, each scheduled guard
+    crossed in its direction at its segment's end) within the modes' domains,
+    and the distance between its segment ends and the BVP's is the error estimate.
     """
     fast = check_admissibility_fast(system, bvp, w, p, opt)
     if not fast.success:
         return fast
-    parts = bvp.unpack(w)
-    sch = bvp.schedule
-    T = parts["T"]
-    ends = np.asarray(bvp.ends(w, bvp.nlp_params(p, 0.0 if bvp.energy else None))).T
-    sec = system.require_section()
-    n_cross = sum((t.source, t.name) in sec.transitions for t in sch.transitions[1:])
-    sim = simulate(system, parts["z0"], sec.pre_mode, p, section_crossings=n_cross,
-                   options=SimOptions(rtol=opt.verify_rtol, atol=opt.verify_rtol * 1e-2,
-                                      t_max=10 * max(float(np.sum(T)), 1e-3)))
-    names = [e.name for e in sim.events]
-    if sim.status is not SimStatus.COMPLETED or names != list(sch.events):
-        return Admissibility(False, f"the adaptive simulation of the orbit follows "
-                             f"{' '.join(names)} ({sim.status.value}), not {sch.word}",
-                             None, math.nan, fast.segment_errors,
-                             status=AdmissibilityStatus.SEQUENCE)
-    # the simulated events at the scheduled times, states at the BVP's segment ends
-    ev = sim.events
-    seg_err = tuple(float(np.max(np.abs(ev[j + 1].state_before - ends[j])))
-                    for j in range(sch.n_segments))
-    dom_min = math.inf
-    for j, m in enumerate(sch.modes):
-        # the event instants appear twice (before and after); keep this mode's samples
-        in_mode = np.array([sim.modes[i] == m for i in sim.mode_index])
-        inside = (sim.t >= ev[j].time) & (sim.t <= ev[j + 1].time) & in_mode
-        dom = system.function("domain", m)
-        if dom.nnz_out(0) and np.any(inside):
-            X = sim.x[inside]
-            D = np.asarray(dom.map(len(X))(X.T, p))
-            dom_min = min(dom_min, float(np.min(D)))
-            if dom_min < -opt.domain_tol:
-                return Admissibility(False, f"segment {j} ({m}): domain condition violated in "
-                                     f"the adaptive simulation ({dom_min:.3g})", j,
-                                     status=AdmissibilityStatus.DOMAIN, margin=dom_min)
-    return Admissibility(True, "all segments admissible", None, float(max(seg_err)), seg_err)
+    return verify_orbit(system, bvp, w, p, opt, fast.segment_errors)

@@ -1,0 +1,338 @@
+"""Independent verification of a solved gait by an adaptive integrator that runs in C.
+
+The BVP's orbit is integrated again from its start state ``z0`` through the
+scheduled resets, segment after segment over the BVP's durations, by SUNDIALS
+CVODES (variable-order Adams-Moulton with its own error control, through
+``casadi.integrator``), on the model's own vector field (without the unfolding
+term of a fixed-energy BVP). The method shares nothing with the BVP's
+fixed-step Runge-Kutta flow but the model: its error estimate (the distance
+between the integrated segment ends and the BVP's) measures the BVP's
+discretisation error, and its dense output shows every guard and domain
+condition of the true flow. :func:`edubot_opt.orbit.solve.check_admissibility`
+turns the samples into a verdict (:func:`verify_orbit`).
+
+Why CVODES Adams: the gait flows are smooth and non-stiff, where a
+high-order multistep method takes few steps (about 450 per EduBot half-stride
+at ``reltol`` 1e-15, 1.5 ms for the whole orbit against 17 ms for the
+event-driven SciPy DOP853 simulation it replaces); BDF (CVODES' default, or
+IDAS) needs four times the steps at that accuracy. Multistep methods keep a
+global error of 10-100 times their ``reltol`` (measured on the EduBot
+segments against DOP853 at ``rtol`` 2.3e-14), so CVODES runs at
+:data:`RTOL_FACTOR` times ``SolveOptions.verify_rtol``: at least as accurate as
+the DOP853 re-simulation at ``verify_rtol`` was.
+
+The integrators (one per mode, grid and tolerance) and the guard and domain
+functions of a mode are kept in ``system.cache`` under ``('verify_flow', mode,
+n, reltol)`` and ``('verify_checks', mode, n)``, shared by every BVP of the
+model; the whole-orbit function of a BVP in ``bvp.cache`` under
+``('verification', n, reltol)``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from edubot_opt.model.hybrid import HybridSystem
+from edubot_opt.sim.simulate import SimOptions
+
+if TYPE_CHECKING:  # pragma: no cover
+    from edubot_opt.orbit.solve import Admissibility, SolveOptions
+    from edubot_opt.orbit.transcription import ShootingBVP
+
+__all__ = ["RTOL_FACTOR", "MIN_RTOL", "OrbitSamples", "cvodes_rtol", "mode_flow", "mode_checks",
+           "orbit_function", "integrate_orbit", "segment_states", "guard_firing", "verify_orbit"]
+
+#: CVODES' ``reltol`` per unit ``verify_rtol`` (its global error is 10-100x its tolerance)
+RTOL_FACTOR = 1e-2
+#: smallest ``reltol`` CVODES accepts on these flows: below it stops at once with
+#: "too much accuracy requested" (the tolerance is within a few ulps of the states)
+MIN_RTOL = 1e-15
+
+
+def cvodes_rtol(verify_rtol: float) -> float:
+    """CVODES' relative tolerance for ``SolveOptions.verify_rtol`` (see :data:`RTOL_FACTOR`)."""
+    return max(float(verify_rtol) * RTOL_FACTOR, MIN_RTOL)
+
+
+def _budget(n: int) -> int:
+    """CVODES' ``max_num_steps`` (a bound per output interval) for ``n`` samples.
+
+    The whole segment gets the work bound of a simulation
+    (``SimOptions().max_evaluations`` right-hand-side evaluations; Adams takes
+    one or two per step): a stiff parameter set stops with ``CV_TOO_MUCH_WORK``
+    instead of running for hours.
+    """
+    return max(500, SimOptions.max_evaluations // max(n - 1, 1))
+
+
+def mode_flow(system: HybridSystem, mode: str, n: int, reltol: float) -> ca.Function:
+    """``F(x0, [p; T]) -> xf``: the flow of ``mode`` at ``n - 1`` equally spaced times.
+
+    ``xf`` is ``nx x (n - 1)``: the states at ``T k / (n - 1)``, ``k = 1 .. n - 1``
+    (the time is scaled to ``[0, 1]``, so one integrator serves every duration).
+    CVODES Adams at ``reltol`` (``abstol = 1e-2 reltol``, the ratio of the SciPy
+    re-simulation it replaces). Cached in ``system.cache``.
+    """
+
+    def build() -> ca.Function:
+        T = ca.SX.sym("T")
+        dae = {"x": system.x, "p": ca.vertcat(system.p, T), "ode": T * system.modes[mode].rhs}
+        tag = re.sub(r"[^0-9A-Za-z]+", "_", mode).strip("_") or "mode"
+        opts = {"reltol": reltol, "abstol": 1e-2 * reltol, "linear_multistep_method": "adams",
+                "max_num_steps": _budget(n), "disable_internal_warnings": True}
+        return ca.integrator(f"verify_{tag}", "cvodes", dae, 0.0,
+                             np.linspace(0.0, 1.0, n)[1:], opts)
+
+    return system.cache.get(("verify_flow", mode, int(n), float(reltol)), build)
+
+
+def mode_checks(system: HybridSystem, mode: str, n: int = 1) -> ca.Function:
+    """``(x, p) -> (direction * guard of every transition and terminal, domain)`` of ``mode``.
+
+    Guards in the order of :meth:`HybridSystem.transitions_from`, then the
+    terminals. ``n > 1``: mapped over ``n`` states (``x`` is ``nx x n``). Cached
+    in ``system.cache`` under ``('verify_checks', mode, n)``.
+    """
+
+    def build() -> ca.Function:
+        if n > 1:
+            return mode_checks(system, mode).map(n)
+        trs = system.transitions_from(mode)
+        gd = [t.direction * t.guard for t in (*trs, *system.terminals)]
+        dom = system.modes[mode].domain
+        return ca.Function("checks", [system.x, system.p],
+                           [ca.vertcat(*gd) if gd else ca.SX(0, 1),
+                            dom if dom is not None and dom.numel() else ca.SX(0, 1)],
+                           ["x", "p"], ["g", "d"])
+
+    return system.cache.get(("verify_checks", mode, int(n)), build)
+
+
+def _event_step(system: HybridSystem, mode: str, name: str) -> ca.Function:
+    """``(x, p) -> (direction * d/dt guard, dt, x + dt f)``: a Newton step to the event ``name``.
+
+    ``dt = -g / (d/dt g)`` at ``x``; the event state is ``x + dt f(x)``.
+    """
+    tr = system.transition(mode, name)
+    x, p = system.x, system.p
+    f = system.modes[mode].rhs
+    gdot = ca.jtimes(tr.guard, x, f)
+    dt = -tr.guard / gdot
+    return ca.Function("event_step", [x, p], [tr.direction * gdot, dt, x + dt * f])
+
+
+def orbit_function(bvp: ShootingBVP, n: int, reltol: float) -> ca.Function:
+    """``(w, P) -> X_0, G_0, D_0, R_0, dt_0, xe_0, Ge_0, De_0, X_1, ...``: the orbit from ``z0``.
+
+    As the event-driven simulator would: segment ``j`` starts from the reset of
+    the previous segment's event state (the first from the reset of ``e_0`` at
+    ``z0``) and is integrated over the BVP's duration ``T_j``; its event is
+    where the scheduled guard vanishes, ``dt_j`` from ``T_j`` (one Newton step on
+    the event time from the state at ``T_j``), at the state ``xe_j``. Outputs
+    per segment: the states ``X_j`` (``nx x n``, equally spaced in ``[0, T_j]``),
+    ``direction * guard`` of every transition and terminal of the mode at them
+    (``G_j``: the order of :meth:`HybridSystem.transitions_from`, then the
+    terminals), the mode's domain expressions (``D_j``), ``direction * d/dt guard``
+    of the scheduled event at ``T_j`` (``R_j``), ``dt_j``, ``xe_j`` and the guards and
+    domain at ``xe_j`` (``Ge_j``, ``De_j``). Cached in ``bvp.cache``.
+    """
+
+    def build() -> ca.Function:
+        system, sch, L = bvp.system, bvp.schedule, bvp.layout
+        w, P = ca.MX.sym("w", L.size), ca.MX.sym("P", bvp.n_params)
+        pm = ca.vertsplit(P, [0, system.np, bvp.n_params])[0]
+        T = ca.vertsplit(L.T(w))
+        tr0 = sch.transitions[0]
+        x = system.reset_map(tr0.source, tr0.name)(L.z0(w), pm)
+        outs, names = [], []
+        for j, m in enumerate(sch.modes):
+            tr = sch.transitions[j + 1]
+            flow = mode_flow(system, m, n, reltol)
+            X = ca.horzcat(x, flow(x0=x, p=ca.vertcat(pm, T[j]))["xf"])
+            G, D = mode_checks(system, m, n)(X, ca.repmat(pm, 1, n))
+            # the event, where the guard vanishes near T_j: a Newton step on the event time
+            # (|dt| is of the order of the orbit's error, the remainder of its square)
+            rate, dt, xe = _event_step(system, m, tr.name)(X[:, -1], pm)
+            Ge, De = mode_checks(system, m)(xe, pm)
+            outs += [X, G, D, rate, dt, xe, Ge, De]
+            names += [f"X_{j}", f"G_{j}", f"D_{j}", f"R_{j}", f"dt_{j}", f"xe_{j}", f"Ge_{j}",
+                      f"De_{j}"]
+            x = system.reset_map(tr.source, tr.name)(xe, pm)
+        return ca.Function("verification", [w, P], outs, ["w", "P"], names)
+
+    return bvp.cache.get(("verification", int(n), float(reltol)), build)
+
+
+@dataclass(frozen=True)
+class OrbitSamples:
+    """The orbit of a BVP integrated independently from ``z0`` (:func:`integrate_orbit`).
+
+    Attributes
+    ----------
+    success, message
+        Whether the integration reached the end of every segment (else why not).
+    times
+        Per segment: the sample times from the segment's start, the last one the
+        scheduled event's, ``T_j + dt_j`` (the grid's times past it are left out).
+    X, G, D
+        Per segment, at those times: states (``nx x n_j``), ``direction * guard``
+        of the mode's transitions then terminals, domain expressions. ``X[j][:, -1]``
+        is the state at the event.
+    rates
+        Per segment: ``direction * d/dt guard`` of the scheduled event at ``T_j``.
+    """
+
+    success: bool
+    message: str
+    times: tuple[np.ndarray, ...] = ()
+    X: tuple[np.ndarray, ...] = ()
+    G: tuple[np.ndarray, ...] = ()
+    D: tuple[np.ndarray, ...] = ()
+    rates: tuple[float, ...] = ()
+
+
+def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> OrbitSamples:
+    """The orbit ``w`` integrated from ``z0`` by :func:`orbit_function` (one CasADi call).
+
+    A failed integration (CVODES' step budget, a non-finite flow) is a
+    result with ``success = False``, not an exception.
+    """
+    F = orbit_function(bvp, n, cvodes_rtol(verify_rtol))
+    try:
+        with np.errstate(all="ignore"):
+            out = F(w=w, P=P)
+    except RuntimeError as exc:  # CVODES' flag, e.g. CV_TOO_MUCH_WORK or a NaN flow
+        why = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        return OrbitSamples(False, f"the adaptive integration failed: {why}")
+    T = bvp.unpack(w)["T"]
+    ts, X, G, D, rates = [], [], [], [], []
+    for j in range(bvp.schedule.n_segments):
+        Xj, dt = np.asarray(out[f"X_{j}"]), float(out[f"dt_{j}"])
+        if not (np.all(np.isfinite(Xj)) and math.isfinite(dt)):
+            return OrbitSamples(False, f"the adaptive integration gave non-finite states in "
+                                f"segment {j}")
+        t_event = float(T[j]) + dt
+        if t_event <= 0:
+            return OrbitSamples(False, f"segment {j} ({bvp.schedule.modes[j]}): the scheduled "
+                                f"guard is back on zero {-dt:.3g} s before the end of the "
+                                f"integrated segment, at or before its start")
+        # the samples before the event, then the event (as the BVP's samples end on its guard)
+        keep = np.linspace(0.0, float(T[j]), n) < t_event
+        ts.append(np.append(np.linspace(0.0, float(T[j]), n)[keep], t_event))
+        X.append(np.column_stack([Xj[:, keep], np.asarray(out[f"xe_{j}"])]))
+        G.append(np.column_stack([np.asarray(out[f"G_{j}"])[:, keep],
+                                  np.asarray(out[f"Ge_{j}"])]))
+        D.append(np.column_stack([np.asarray(out[f"D_{j}"])[:, keep],
+                                  np.asarray(out[f"De_{j}"])]))
+        rates.append(float(out[f"R_{j}"]))
+    return OrbitSamples(True, "integrated", tuple(ts), tuple(X), tuple(G), tuple(D),
+                        tuple(rates))
+
+
+def segment_states(system: HybridSystem, mode: str, x0, T: float, p, n: int,
+                   verify_rtol: float) -> np.ndarray:
+    """States of ``mode``'s flow from ``x0`` at ``n`` equally spaced times in ``[0, T]``.
+
+    One row per time, both ends included (CVODES, as :func:`orbit_function`).
+
+    Raises
+    ------
+    ArithmeticError
+        The integration failed (its message says why).
+    """
+    flow = mode_flow(system, mode, n, cvodes_rtol(verify_rtol))
+    try:
+        with np.errstate(all="ignore"):
+            xf = np.asarray(flow(x0=x0, p=np.append(np.asarray(p, float), T))["xf"])
+    except RuntimeError as exc:
+        raise ArithmeticError(str(exc).strip().splitlines()[-1]) from None
+    xs = np.vstack([np.asarray(x0, float).ravel(), xf.T])
+    if not np.all(np.isfinite(xs)):
+        raise ArithmeticError("non-finite states")
+    return xs
+
+
+def guard_firing(g: np.ndarray, scheduled: bool, tol: float) -> tuple[int, float] | None:
+    """Where ``direction * guard`` samples ``g`` fire inside a segment, and by how much.
+
+    A guard fires where its samples go from ``<= 0`` to ``> tol``. The final
+    crossing of the scheduled guard is its event (its last sample is left out);
+    a guard starting on zero (``|g[0]| <= tol``) and moving in its direction (a
+    self-transition with the identity reset) cannot fire before it is back on
+    its non-firing side. Returns ``(index, margin)``: the first sample after the
+    crossing and the largest value from there, or ``None``.
+    """
+    g = np.asarray(g, float)
+    if scheduled:
+        g = g[:-1]
+    if not len(g):
+        return None
+    if abs(g[0]) <= tol:
+        back = np.nonzero(g[1:] <= 0)[0]
+        first = back[0] + 1 if len(back) else len(g)
+        g = np.concatenate([g[:1], np.minimum(g[1:first], 0.0), g[first:]])
+    fired = np.nonzero((g[:-1] <= 0) & (g[1:] > tol))[0]
+    if not len(fired):
+        return None
+    i = int(fired[0]) + 1
+    return i, float(np.max(g[i:]))
+
+
+def verify_orbit(system: HybridSystem, bvp: ShootingBVP, w, p,
+                 opt: SolveOptions, prior: tuple[float, ...] = ()) -> Admissibility:
+    """Admissibility of the orbit ``w`` from its independent integration (:func:`integrate_orbit`).
+
+    The integrated orbit must follow the schedule: no guard (or terminal
+    condition) of a mode fires inside its segment, the scheduled guard is
+    crossed in its direction at the segment's end, and the domain holds at
+    every sample (``opt.dense_points`` per segment); else it follows another
+    event sequence (``SEQUENCE``) or leaves its domain (``DOMAIN``). The error
+    estimate of segment ``j`` is the max-norm distance between the integrated
+    end and the BVP's. ``prior``: segment errors of an earlier check, kept in a
+    failure.
+    """
+    from edubot_opt.orbit.solve import Admissibility, AdmissibilityStatus
+
+    sch = bvp.schedule
+    P = bvp.nlp_params(p, 0.0 if bvp.energy else None)
+    ends = np.asarray(bvp.ends(w, P)).T
+    orbit = integrate_orbit(bvp, w, P, opt.dense_points, opt.verify_rtol)
+    seq = AdmissibilityStatus.SEQUENCE
+    if not orbit.success:
+        return Admissibility(False, f"{orbit.message} (the orbit from z0 in {sch.word})", None,
+                             math.nan, prior, status=seq)
+    errs = []
+    for j, m in enumerate(sch.modes):
+        tr = sch.transitions[j + 1]
+        names = [t.name for t in system.transitions_from(m)] + [t.name for t in system.terminals]
+        for k, name in enumerate(names):
+            hit = guard_firing(orbit.G[j][k], name == tr.name, opt.domain_tol)
+            if hit is not None:
+                i, val = hit
+                t = float(orbit.times[j][i])
+                what = "its scheduled event" if name == tr.name else "the guard of"
+                return Admissibility(
+                    False, f"segment {j} ({m}): the adaptive integration of the orbit from z0 "
+                    f"fires {what} {name} {t:.6g} s into the segment (margin {val:.3g}): it "
+                    f"does not follow {sch.word}", j, math.nan, prior, status=seq, guard=name,
+                    margin=val)
+        if orbit.rates[j] <= 0:
+            return Admissibility(
+                False, f"segment {j} ({m}): the adaptive integration of the orbit from z0 does "
+                f"not cross the guard of {tr.name} in its direction at the segment's end (rate "
+                f"{orbit.rates[j]:.3g}): it does not follow {sch.word}", j, math.nan, prior,
+                status=seq, guard=tr.name, margin=orbit.rates[j])
+        D = orbit.D[j]
+        if D.size and float(np.min(D)) < -opt.domain_tol:
+            dmin = float(np.min(D))
+            return Admissibility(False, f"segment {j} ({m}): domain condition violated in the "
+                                 f"adaptive integration ({dmin:.3g})", j,
+                                 status=AdmissibilityStatus.DOMAIN, margin=dmin)
+        errs.append(float(np.max(np.abs(orbit.X[j][:, -1] - ends[j]))))
+    return Admissibility(True, "all segments admissible", None, float(max(errs)), tuple(errs))
