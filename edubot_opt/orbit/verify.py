@@ -185,7 +185,8 @@ class OrbitSamples:
         of the mode's transitions then terminals, domain expressions. ``X[j][:, -1]``
         is the state at the event.
     rates
-        Per segment: ``direction * d/dt guard`` of the scheduled event at ``T_j``.
+        Per segment: ``direction * d/dt guard`` of the scheduled event at ``T_j``. The
+        samples end with the first segment where it is not positive (no event there).
     """
 
     success: bool
@@ -213,10 +214,19 @@ def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> Orbit
     T = bvp.unpack(w)["T"]
     ts, X, G, D, rates = [], [], [], [], []
     for j in range(bvp.schedule.n_segments):
-        Xj, dt = np.asarray(out[f"X_{j}"]), float(out[f"dt_{j}"])
-        if not (np.all(np.isfinite(Xj)) and math.isfinite(dt)):
+        Xj, dt, rate = np.asarray(out[f"X_{j}"]), float(out[f"dt_{j}"]), float(out[f"R_{j}"])
+        if not np.all(np.isfinite(Xj)):
             return OrbitSamples(False, f"the adaptive integration gave non-finite states in "
                                 f"segment {j}")
+        rates.append(rate)
+        if not (rate > 0 and math.isfinite(dt)):
+            # not crossing the scheduled guard, so no event to locate and nothing after it
+            # (the verdict names this segment)
+            ts.append(np.linspace(0.0, float(T[j]), n))
+            X.append(Xj)
+            G.append(np.asarray(out[f"G_{j}"]))
+            D.append(np.asarray(out[f"D_{j}"]))
+            break
         t_event = float(T[j]) + dt
         if t_event <= 0:
             return OrbitSamples(False, f"segment {j} ({bvp.schedule.modes[j]}): the scheduled "
