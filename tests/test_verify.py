@@ -29,13 +29,7 @@ from edubot_opt.orbit.solve import (
     segment_margins,
 )
 from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
-from edubot_opt.orbit.verify import (
-    cvodes_rtol,
-    guard_firing,
-    integrate_orbit,
-    orbit_function,
-    verify_orbit,
-)
+from edubot_opt.orbit.verify import cvodes_rtol, guard_firing, integrate_orbit, verify_orbit
 from edubot_opt.sim.simulate import SimOptions, simulate
 
 P = EDUBOT.resolve()
@@ -245,18 +239,26 @@ def test_segment_margins_states_are_the_adaptive_flow(damped):
     assert dmin >= 0 and all(v <= 0 for v in margins.values())
 
 
-def test_verification_functions_are_built_once_per_bvp_and_options(damped):
+def test_verification_functions_are_built_once_per_model_and_options(damped):
     sysm, sol = damped
-    bvp = sol.bvp
-    F = orbit_function(bvp, OPT.dense_points, cvodes_rtol(OPT.verify_rtol))
-    assert orbit_function(bvp, OPT.dense_points, cvodes_rtol(OPT.verify_rtol)) is F
-    assert ("verification", OPT.dense_points, cvodes_rtol(OPT.verify_rtol)) in bvp.cache
-    # another grid is another function; the mode integrators are the model's, shared by
-    # every BVP of the model
-    assert orbit_function(bvp, 50, cvodes_rtol(OPT.verify_rtol)) is not F
-    other = ShootingBVP(sysm, bvp.schedule.events, bvp.options, nodes=bvp.layout.nodes)
-    n_flows = sum(k[0] == "verify_flow" for k in sysm.cache)
-    orbit_function(other, OPT.dense_points, cvodes_rtol(OPT.verify_rtol))
-    assert sum(k[0] == "verify_flow" for k in sysm.cache) == n_flows
-    # a coarser verify_rtol changes the integrators' tolerance
+    P_ = sol.params
+    first = integrate_orbit(sol.bvp, sol.w, P_, OPT.dense_points, OPT.verify_rtol)
+    built = set(sysm.cache)
+    kinds = {k[0] for k in built}
+    assert {"verify_flow", "verify_checks", "verify_tools"} <= kinds
+    # again, and for another BVP of the same model: nothing new is built, the same orbit
+    again = integrate_orbit(sol.bvp, sol.w, P_, OPT.dense_points, OPT.verify_rtol)
+    other = ShootingBVP(sysm, sol.bvp.schedule.events, sol.bvp.options,
+                        nodes=sol.bvp.layout.nodes)
+    third = integrate_orbit(other, sol.w, P_, OPT.dense_points, OPT.verify_rtol)
+    assert set(sysm.cache) == built
+    for a, b in zip(first.X, (*again.X, *third.X), strict=False):
+        np.testing.assert_array_equal(a, b)
+    # another grid or tolerance builds its own integrators
+    integrate_orbit(sol.bvp, sol.w, P_, 50, OPT.verify_rtol)
+    integrate_orbit(sol.bvp, sol.w, P_, OPT.dense_points, 1e-10)
+    flows = {k for k in sysm.cache if k[0] == "verify_flow"}
+    modes = set(sol.bvp.schedule.modes)
+    assert {(m, 50) for m in modes} <= {k[1:3] for k in flows}
+    assert {(m, cvodes_rtol(1e-10)) for m in modes} <= {(k[1], k[3]) for k in flows}
     assert cvodes_rtol(1e-10) > cvodes_rtol(OPT.verify_rtol)

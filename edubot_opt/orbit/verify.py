@@ -21,11 +21,14 @@ segments against DOP853 at ``rtol`` 2.3e-14), so CVODES runs at
 :data:`RTOL_FACTOR` times ``SolveOptions.verify_rtol``: at least as accurate as
 the DOP853 re-simulation at ``verify_rtol`` was.
 
-The integrators (one per mode, grid and tolerance) and the guard and domain
-functions of a mode are kept in ``system.cache`` under ``('verify_flow', mode,
-n, reltol)`` and ``('verify_checks', mode, n)``, shared by every BVP of the
-model; the whole-orbit function of a BVP in ``bvp.cache`` under
-``('verification', n, reltol)``.
+Everything is built once per model, mode, grid and tolerance and kept in
+``system.cache``, shared by every BVP of the model: the integrators under
+``('verify_flow', mode, n, reltol)``, the guard and domain functions under
+``('verify_checks', mode, n)``, their buffered evaluators under
+``('verify_tools', mode, n, reltol)``. An orbit is integrated segment by segment
+from Python through those buffers: as fast as one CasADi function over the
+whole orbit (2.0 ms for the EduBot half-stride either way), without building
+one per BVP.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from edubot_opt.orbit.transcription import ShootingBVP
 
 __all__ = ["RTOL_FACTOR", "MIN_RTOL", "OrbitSamples", "cvodes_rtol", "mode_flow", "mode_checks",
-           "orbit_function", "integrate_orbit", "segment_states", "guard_firing", "verify_orbit"]
+           "integrate_orbit", "segment_states", "guard_firing", "verify_orbit"]
 
 #: CVODES' ``reltol`` per unit ``verify_rtol`` (its global error is 10-100x its tolerance)
 RTOL_FACTOR = 1e-2
@@ -85,7 +88,8 @@ def mode_flow(system: HybridSystem, mode: str, n: int, reltol: float) -> ca.Func
         dae = {"x": system.x, "p": ca.vertcat(system.p, T), "ode": T * system.modes[mode].rhs}
         tag = re.sub(r"[^0-9A-Za-z]+", "_", mode).strip("_") or "mode"
         opts = {"reltol": reltol, "abstol": 1e-2 * reltol, "linear_multistep_method": "adams",
-                "max_num_steps": _budget(n), "disable_internal_warnings": True}
+                "max_num_steps": _budget(n), "disable_internal_warnings": True,
+                "show_eval_warnings": False}
         return ca.integrator(f"verify_{tag}", "cvodes", dae, 0.0,
                              np.linspace(0.0, 1.0, n)[1:], opts)
 
@@ -127,46 +131,68 @@ def _event_step(system: HybridSystem, mode: str, name: str) -> ca.Function:
     return ca.Function("event_step", [x, p], [tr.direction * gdot, dt, x + dt * f])
 
 
-def orbit_function(bvp: ShootingBVP, n: int, reltol: float) -> ca.Function:
-    """``(w, P) -> X_0, G_0, D_0, R_0, dt_0, xe_0, Ge_0, De_0, X_1, ...``: the orbit from ``z0``.
+class _Buffered:
+    """A CasADi ``Function`` evaluated into preallocated NumPy buffers (dense in and out).
 
-    As the event-driven simulator would: segment ``j`` starts from the reset of
-    the previous segment's event state (the first from the reset of ``e_0`` at
-    ``z0``) and is integrated over the BVP's duration ``T_j``; its event is
-    where the scheduled guard vanishes, ``dt_j`` from ``T_j`` (one Newton step on
-    the event time from the state at ``T_j``), at the state ``xe_j``. Outputs
-    per segment: the states ``X_j`` (``nx x n``, equally spaced in ``[0, T_j]``),
-    ``direction * guard`` of every transition and terminal of the mode at them
-    (``G_j``: the order of :meth:`HybridSystem.transitions_from`, then the
-    terminals), the mode's domain expressions (``D_j``), ``direction * d/dt guard``
-    of the scheduled event at ``T_j`` (``R_j``), ``dt_j``, ``xe_j`` and the guards and
-    domain at ``xe_j`` (``Ge_j``, ``De_j``). Cached in ``bvp.cache``.
+    As :class:`~edubot_opt.sim.fast.FastFunction`, for several outputs: a plain
+    call converts every output to ``DM`` and then to NumPy (about 1 ms for the
+    samples of an orbit).
     """
 
-    def build() -> ca.Function:
-        system, sch, L = bvp.system, bvp.schedule, bvp.layout
-        w, P = ca.MX.sym("w", L.size), ca.MX.sym("P", bvp.n_params)
-        pm = ca.vertsplit(P, [0, system.np, bvp.n_params])[0]
-        T = ca.vertsplit(L.T(w))
-        tr0 = sch.transitions[0]
-        x = system.reset_map(tr0.source, tr0.name)(L.z0(w), pm)
-        outs, names = [], []
-        for j, m in enumerate(sch.modes):
-            tr = sch.transitions[j + 1]
-            flow = mode_flow(system, m, n, reltol)
-            X = ca.horzcat(x, flow(x0=x, p=ca.vertcat(pm, T[j]))["xf"])
-            G, D = mode_checks(system, m, n)(X, ca.repmat(pm, 1, n))
-            # the event, where the guard vanishes near T_j: a Newton step on the event time
-            # (|dt| is of the order of the orbit's error, the remainder of its square)
-            rate, dt, xe = _event_step(system, m, tr.name)(X[:, -1], pm)
-            Ge, De = mode_checks(system, m)(xe, pm)
-            outs += [X, G, D, rate, dt, xe, Ge, De]
-            names += [f"X_{j}", f"G_{j}", f"D_{j}", f"R_{j}", f"dt_{j}", f"xe_{j}", f"Ge_{j}",
-                      f"De_{j}"]
-            x = system.reset_map(tr.source, tr.name)(xe, pm)
-        return ca.Function("verification", [w, P], outs, ["w", "P"], names)
+    def __init__(self, f: ca.Function) -> None:
+        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        buf, self._eval = f.buffer()
+        for i, a in enumerate(self.args):
+            buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            buf.set_res(i, memoryview(r))
+        self._buf = buf  # the buffer object must outlive its evaluator
 
-    return bvp.cache.get(("verification", int(n), float(reltol)), build)
+    def __call__(self, *args) -> list[np.ndarray]:
+        """Evaluate at ``args`` (inputs in order); returns copies of the outputs."""
+        for a, v in zip(self.args, args, strict=False):
+            a[:] = np.ravel(v, order="F")
+        self._eval()
+        return [r.copy() for r in self.res]
+
+
+class _ModeTools:
+    """The evaluators of one mode for :func:`integrate_orbit` (``n`` samples, ``reltol``)."""
+
+    def __init__(self, system: HybridSystem, mode: str, n: int, reltol: float) -> None:
+        self.system, self.mode, self.n = system, mode, n
+        self.flow = _Buffered(mode_flow(system, mode, n, reltol))
+        self.i_x0 = mode_flow(system, mode, n, reltol).index_in("x0")
+        self.i_p = mode_flow(system, mode, n, reltol).index_in("p")
+        self.checks = _Buffered(mode_checks(system, mode, n))
+        self.checks1 = _Buffered(mode_checks(system, mode))
+        self._events: dict[str, tuple[_Buffered, _Buffered]] = {}
+
+    def event(self, name: str) -> tuple[_Buffered, _Buffered]:
+        """Newton step to the event ``name`` and its reset."""
+        if name not in self._events:
+            self._events[name] = (_Buffered(_event_step(self.system, self.mode, name)),
+                                  _Buffered(self.system.reset_map(self.mode, name)))
+        return self._events[name]
+
+    def states(self, x0: np.ndarray, p: np.ndarray, T: float) -> np.ndarray:
+        """``nx x n`` states from ``x0`` over ``[0, T]`` (``x0`` first).
+
+        Raises ``RuntimeError`` with CVODES' flag when the integration fails.
+        """
+        f = self.flow
+        f.args[self.i_x0][:] = x0
+        f.args[self.i_p][:-1] = p
+        f.args[self.i_p][-1] = T
+        f._eval()
+        nx = len(x0)
+        return np.column_stack([x0, f.res[0].reshape(self.n - 1, nx).T])
+
+
+def _tools(system: HybridSystem, mode: str, n: int, reltol: float) -> _ModeTools:
+    return system.cache.get(("verify_tools", mode, int(n), float(reltol)),
+                            lambda: _ModeTools(system, mode, int(n), float(reltol)))
 
 
 @dataclass(frozen=True)
@@ -199,48 +225,64 @@ class OrbitSamples:
 
 
 def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> OrbitSamples:
-    """The orbit ``w`` integrated from ``z0`` by :func:`orbit_function` (one CasADi call).
+    """The orbit ``w`` integrated from ``z0`` through the scheduled resets, as a simulator would.
 
-    A failed integration (CVODES' step budget, a non-finite flow) is a
-    result with ``success = False``, not an exception.
+    Segment ``j`` starts from the reset of the previous segment's event state
+    (the first from the reset of ``e_0`` at ``z0``) and is integrated by CVODES
+    (:func:`mode_flow`, ``n`` samples) over the BVP's duration ``T_j``; its event is
+    where the scheduled guard vanishes, ``dt_j`` from ``T_j``: one Newton step on
+    the event time from the state at ``T_j`` (``|dt_j|`` is of the order of the
+    orbit's error, so the step's remainder is of its square). The guards and
+    domain (:func:`mode_checks`) are evaluated at the samples before the event
+    and at the event. A failed integration (CVODES' step budget, a non-finite
+    flow) is a result with ``success = False``, not an exception.
     """
-    F = orbit_function(bvp, n, cvodes_rtol(verify_rtol))
-    try:
-        with np.errstate(all="ignore"):
-            out = F(w=w, P=P)
-    except RuntimeError as exc:  # CVODES' flag, e.g. CV_TOO_MUCH_WORK or a NaN flow
-        why = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        return OrbitSamples(False, f"the adaptive integration failed: {why}")
-    T = bvp.unpack(w)["T"]
+    system, sch = bvp.system, bvp.schedule
+    reltol = cvodes_rtol(verify_rtol)
+    p = np.asarray(P, float).ravel()[: system.np]
+    parts = bvp.unpack(w)
+    tr0 = sch.transitions[0]
+    x = _tools(system, tr0.source, n, reltol).event(tr0.name)[1](parts["z0"], p)[0]
     ts, X, G, D, rates = [], [], [], [], []
-    for j in range(bvp.schedule.n_segments):
-        Xj, dt, rate = np.asarray(out[f"X_{j}"]), float(out[f"dt_{j}"]), float(out[f"R_{j}"])
+    for j, m in enumerate(sch.modes):
+        tools, tr, T = _tools(system, m, n, reltol), sch.transitions[j + 1], float(parts["T"][j])
+        try:
+            with np.errstate(all="ignore"):
+                Xj = tools.states(x, p, T)
+        except RuntimeError as exc:  # CVODES' flag, e.g. CV_TOO_MUCH_WORK or a NaN flow
+            why = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            return OrbitSamples(False, f"segment {j} ({m}): the adaptive integration failed: "
+                                f"{why}")
         if not np.all(np.isfinite(Xj)):
-            return OrbitSamples(False, f"the adaptive integration gave non-finite states in "
-                                f"segment {j}")
+            return OrbitSamples(False, f"segment {j} ({m}): the adaptive integration gave "
+                                f"non-finite states")
+        Gj, Dj = tools.checks(Xj, np.tile(p, n))
+        Gj, Dj = Gj.reshape(n, -1).T, Dj.reshape(n, -1).T
+        step, reset = tools.event(tr.name)
+        rate, dt, xe = step(Xj[:, -1], p)
+        rate, dt = float(rate[0]), float(dt[0])
         rates.append(rate)
+        grid = np.linspace(0.0, T, n)
         if not (rate > 0 and math.isfinite(dt)):
             # not crossing the scheduled guard, so no event to locate and nothing after it
             # (the verdict names this segment)
-            ts.append(np.linspace(0.0, float(T[j]), n))
+            ts.append(grid)
             X.append(Xj)
-            G.append(np.asarray(out[f"G_{j}"]))
-            D.append(np.asarray(out[f"D_{j}"]))
+            G.append(Gj)
+            D.append(Dj)
             break
-        t_event = float(T[j]) + dt
-        if t_event <= 0:
-            return OrbitSamples(False, f"segment {j} ({bvp.schedule.modes[j]}): the scheduled "
-                                f"guard is back on zero {-dt:.3g} s before the end of the "
-                                f"integrated segment, at or before its start")
+        if T + dt <= 0:
+            return OrbitSamples(False, f"segment {j} ({m}): the scheduled guard of {tr.name} "
+                                f"is back on zero {-dt:.3g} s before the end of the integrated "
+                                f"segment, at or before its start")
         # the samples before the event, then the event (as the BVP's samples end on its guard)
-        keep = np.linspace(0.0, float(T[j]), n) < t_event
-        ts.append(np.append(np.linspace(0.0, float(T[j]), n)[keep], t_event))
-        X.append(np.column_stack([Xj[:, keep], np.asarray(out[f"xe_{j}"])]))
-        G.append(np.column_stack([np.asarray(out[f"G_{j}"])[:, keep],
-                                  np.asarray(out[f"Ge_{j}"])]))
-        D.append(np.column_stack([np.asarray(out[f"D_{j}"])[:, keep],
-                                  np.asarray(out[f"De_{j}"])]))
-        rates.append(float(out[f"R_{j}"]))
+        keep = grid < T + dt
+        Ge, De = tools.checks1(xe, p)
+        ts.append(np.append(grid[keep], T + dt))
+        X.append(np.column_stack([Xj[:, keep], xe]))
+        G.append(np.column_stack([Gj[:, keep], Ge]))
+        D.append(np.column_stack([Dj[:, keep], De]))
+        x = reset(xe, p)[0]
     return OrbitSamples(True, "integrated", tuple(ts), tuple(X), tuple(G), tuple(D),
                         tuple(rates))
 
@@ -249,20 +291,20 @@ def segment_states(system: HybridSystem, mode: str, x0, T: float, p, n: int,
                    verify_rtol: float) -> np.ndarray:
     """States of ``mode``'s flow from ``x0`` at ``n`` equally spaced times in ``[0, T]``.
 
-    One row per time, both ends included (CVODES, as :func:`orbit_function`).
+    One row per time, both ends included (CVODES, as in :func:`integrate_orbit`).
 
     Raises
     ------
     ArithmeticError
         The integration failed (its message says why).
     """
-    flow = mode_flow(system, mode, n, cvodes_rtol(verify_rtol))
+    tools = _tools(system, mode, n, cvodes_rtol(verify_rtol))
     try:
         with np.errstate(all="ignore"):
-            xf = np.asarray(flow(x0=x0, p=np.append(np.asarray(p, float), T))["xf"])
+            xs = tools.states(np.asarray(x0, float).ravel(), np.asarray(p, float).ravel(),
+                              float(T)).T
     except RuntimeError as exc:
         raise ArithmeticError(str(exc).strip().splitlines()[-1]) from None
-    xs = np.vstack([np.asarray(x0, float).ravel(), xf.T])
     if not np.all(np.isfinite(xs)):
         raise ArithmeticError("non-finite states")
     return xs
