@@ -103,7 +103,9 @@ class SolveOptions:
     print_level
         IPOPT verbosity (0 silent).
     verify_rtol
-        Relative tolerance of the independent adaptive re-simulation.
+        Accuracy of the independent adaptive re-integration of the orbit: CVODES
+        runs at ``1e-2 verify_rtol`` (at least ``1e-15``), as accurate as DOP853 at
+        ``verify_rtol`` (see :mod:`edubot_opt.orbit.verify`).
     domain_tol
         Slack of the domain inequalities (m, for leg compressions).
     min_duration
