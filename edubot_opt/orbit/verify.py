@@ -119,16 +119,21 @@ def mode_checks(system: HybridSystem, mode: str, n: int = 1) -> ca.Function:
 
 
 def _event_step(system: HybridSystem, mode: str, name: str) -> ca.Function:
-    """``(x, p) -> (direction * d/dt guard, dt, x + dt f)``: a Newton step to the event ``name``.
+    """``(x, p) -> (rate, dt, xe, ge, de, xplus)``: a Newton step to the event ``name`` from ``x``.
 
-    ``dt = -g / (d/dt g)`` at ``x``; the event state is ``x + dt f(x)``.
+    ``rate = direction * d/dt guard`` and ``dt = -g / (d/dt g)`` at ``x``; the event
+    state ``xe = x + dt f(x)``, the mode's guards and domain there (as
+    :func:`mode_checks`) and the reset of ``xe``.
     """
     tr = system.transition(mode, name)
     x, p = system.x, system.p
     f = system.modes[mode].rhs
     gdot = ca.jtimes(tr.guard, x, f)
     dt = -tr.guard / gdot
-    return ca.Function("event_step", [x, p], [tr.direction * gdot, dt, x + dt * f])
+    xe = x + dt * f
+    ge, de = mode_checks(system, mode)(xe, p)
+    xplus = system.reset_map(mode, name)(xe, p)
+    return ca.Function("event_step", [x, p], [tr.direction * gdot, dt, xe, ge, de, xplus])
 
 
 class _Buffered:
@@ -166,15 +171,20 @@ class _ModeTools:
         self.i_x0 = mode_flow(system, mode, n, reltol).index_in("x0")
         self.i_p = mode_flow(system, mode, n, reltol).index_in("p")
         self.checks = _Buffered(mode_checks(system, mode, n))
-        self.checks1 = _Buffered(mode_checks(system, mode))
-        self._events: dict[str, tuple[_Buffered, _Buffered]] = {}
+        self._events: dict[str, _Buffered] = {}
+        self._reset0: dict[str, _Buffered] = {}
 
-    def event(self, name: str) -> tuple[_Buffered, _Buffered]:
-        """Newton step to the event ``name`` and its reset."""
+    def event(self, name: str) -> _Buffered:
+        """Newton step to the event ``name``, the checks there, its reset (:func:`_event_step`)."""
         if name not in self._events:
-            self._events[name] = (_Buffered(_event_step(self.system, self.mode, name)),
-                                  _Buffered(self.system.reset_map(self.mode, name)))
+            self._events[name] = _Buffered(_event_step(self.system, self.mode, name))
         return self._events[name]
+
+    def reset(self, name: str) -> _Buffered:
+        """The reset of the transition ``name`` (for the event at the orbit's start)."""
+        if name not in self._reset0:
+            self._reset0[name] = _Buffered(self.system.reset_map(self.mode, name))
+        return self._reset0[name]
 
     def states(self, x0: np.ndarray, p: np.ndarray, T: float) -> np.ndarray:
         """``nx x n`` states from ``x0`` over ``[0, T]`` (``x0`` first).
@@ -242,7 +252,7 @@ def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> Orbit
     p = np.asarray(P, float).ravel()[: system.np]
     parts = bvp.unpack(w)
     tr0 = sch.transitions[0]
-    x = _tools(system, tr0.source, n, reltol).event(tr0.name)[1](parts["z0"], p)[0]
+    x = _tools(system, tr0.source, n, reltol).reset(tr0.name)(parts["z0"], p)[0]
     ts, X, G, D, rates = [], [], [], [], []
     for j, m in enumerate(sch.modes):
         tools, tr, T = _tools(system, m, n, reltol), sch.transitions[j + 1], float(parts["T"][j])
@@ -258,8 +268,7 @@ def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> Orbit
                                 f"non-finite states")
         Gj, Dj = tools.checks(Xj, np.tile(p, n))
         Gj, Dj = Gj.reshape(n, -1).T, Dj.reshape(n, -1).T
-        step, reset = tools.event(tr.name)
-        rate, dt, xe = step(Xj[:, -1], p)
+        rate, dt, xe, Ge, De, xplus = tools.event(tr.name)(Xj[:, -1], p)
         rate, dt = float(rate[0]), float(dt[0])
         rates.append(rate)
         grid = np.linspace(0.0, T, n)
@@ -277,12 +286,11 @@ def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> Orbit
                                 f"segment, at or before its start")
         # the samples before the event, then the event (as the BVP's samples end on its guard)
         keep = grid < T + dt
-        Ge, De = tools.checks1(xe, p)
         ts.append(np.append(grid[keep], T + dt))
         X.append(np.column_stack([Xj[:, keep], xe]))
         G.append(np.column_stack([Gj[:, keep], Ge]))
         D.append(np.column_stack([Dj[:, keep], De]))
-        x = reset(xe, p)[0]
+        x = xplus
     return OrbitSamples(True, "integrated", tuple(ts), tuple(X), tuple(G), tuple(D),
                         tuple(rates))
 
@@ -363,8 +371,13 @@ def verify_orbit(system: HybridSystem, bvp: ShootingBVP, w, p,
     for j, m in enumerate(sch.modes):
         tr = sch.transitions[j + 1]
         names = [t.name for t in system.transitions_from(m)] + [t.name for t in system.terminals]
-        for k, name in enumerate(names):
-            hit = guard_firing(orbit.G[j][k], name == tr.name, opt.domain_tol)
+        Gj = orbit.G[j]
+        # a guard fires only where it exceeds domain_tol after its start
+        maybe = (np.max(Gj[:, 1:], axis=1) > opt.domain_tol if Gj.shape[1] > 1
+                 else np.zeros(len(names), bool))
+        for k in np.nonzero(maybe)[0]:
+            name = names[k]
+            hit = guard_firing(Gj[k], name == tr.name, opt.domain_tol)
             if hit is not None:
                 i, val = hit
                 t = float(orbit.times[j][i])
