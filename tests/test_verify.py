@@ -262,3 +262,23 @@ def test_verification_functions_are_built_once_per_model_and_options(damped):
     assert {(m, 50) for m in modes} <= {k[1:3] for k in flows}
     assert {(m, cvodes_rtol(1e-10)) for m in modes} <= {(k[1], k[3]) for k in flows}
     assert cvodes_rtol(1e-10) > cvodes_rtol(OPT.verify_rtol)
+
+
+def test_a_segment_ending_off_its_guard_is_another_sequence():
+    """The ball's flight cut at half its duration: at the apex, the impact guard moves up."""
+    p = BOUNCING_BALL.resolve()
+    phi, v = period_one_orbit(p, +1)
+    T = 2 * math.pi / p["omega"]
+    sysm = ball_under_a_ceiling(math.inf)
+    sol = solve_gait(sysm, p, [phi, v], transcription=TranscriptionOptions(closing="symmetry"))
+    assert sol.success, sol.message
+    parts = sol.bvp.unpack(sol.w)
+    w = sol.bvp.layout.pack(parts["z0"], parts["T"] / 2, parts["X"], parts["lam"])
+    adm = verify_orbit(sysm, sol.bvp, w, sol.params, OPT)
+    assert not adm.success and adm.status is AdmissibilityStatus.SEQUENCE
+    assert adm.segment == 0 and adm.guard == "impact" and "direction" in adm.message
+    # closed form at T / 2 after the impact: the ball at rest at its apex, the table at phase
+    # phi* + pi moving down at A omega cos(phi*): the gap grows, against the guard's direction
+    # (-1); flight and phase are polynomials, integrated to rounding
+    assert adm.margin == pytest.approx(-p["A"] * p["omega"] * math.cos(phi), abs=1e-9)
+    assert sol.durations[0] == pytest.approx(T, abs=1e-12)

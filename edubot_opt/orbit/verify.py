@@ -12,10 +12,10 @@ condition of the true flow. :func:`edubot_opt.orbit.solve.check_admissibility`
 turns the samples into a verdict (:func:`verify_orbit`).
 
 Why CVODES Adams: the gait flows are smooth and non-stiff, where a
-high-order multistep method takes few steps (about 450 per EduBot half-stride
-at ``reltol`` 1e-15, 1.5 ms for the whole orbit against 17 ms for the
-event-driven SciPy DOP853 simulation it replaces); BDF (CVODES' default, or
-IDAS) needs four times the steps at that accuracy. Multistep methods keep a
+high-order multistep method takes few steps (1.5 ms for the EduBot
+half-stride at ``reltol`` 1e-15, against 17 ms for the event-driven SciPy
+DOP853 simulation it replaces); BDF (CVODES' default, or IDAS) needs four
+times the steps at ``reltol`` 1e-13 and is less accurate there. Multistep methods keep a
 global error of 10-100 times their ``reltol`` (measured on the EduBot
 segments against DOP853 at ``rtol`` 2.3e-14), so CVODES runs at
 :data:`RTOL_FACTOR` times ``SolveOptions.verify_rtol``: at least as accurate as
@@ -272,7 +272,10 @@ def integrate_orbit(bvp: ShootingBVP, w, P, n: int, verify_rtol: float) -> Orbit
         rate, dt = float(rate[0]), float(dt[0])
         rates.append(rate)
         grid = np.linspace(0.0, T, n)
-        if not (rate > 0 and math.isfinite(dt)):
+        if rate > 0 and not math.isfinite(dt):
+            return OrbitSamples(False, f"segment {j} ({m}): the guard of {tr.name} is not "
+                                f"finite at the end of the integrated segment")
+        if not rate > 0:
             # not crossing the scheduled guard, so no event to locate and nothing after it
             # (the verdict names this segment)
             ts.append(grid)
@@ -387,7 +390,7 @@ def verify_orbit(system: HybridSystem, bvp: ShootingBVP, w, p,
                     f"fires {what} {name} {t:.6g} s into the segment (margin {val:.3g}): it "
                     f"does not follow {sch.word}", j, math.nan, prior, status=seq, guard=name,
                     margin=val)
-        if orbit.rates[j] <= 0:
+        if not orbit.rates[j] > 0:
             return Admissibility(
                 False, f"segment {j} ({m}): the adaptive integration of the orbit from z0 does "
                 f"not cross the guard of {tr.name} in its direction at the segment's end (rate "
