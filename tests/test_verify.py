@@ -29,7 +29,14 @@ from edubot_opt.orbit.solve import (
     segment_margins,
 )
 from edubot_opt.orbit.transcription import ShootingBVP, TranscriptionOptions
-from edubot_opt.orbit.verify import cvodes_rtol, guard_firing, integrate_orbit, verify_orbit
+from edubot_opt.orbit.verify import (
+    cvodes_rtol,
+    guard_firing,
+    integrate_orbit,
+    scheduled_return,
+    verify_orbit,
+)
+from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions, simulate
 
 P = EDUBOT.resolve()
@@ -282,3 +289,62 @@ def test_a_segment_ending_off_its_guard_is_another_sequence():
     # (-1); flight and phase are polynomials, integrated to rounding
     assert adm.margin == pytest.approx(-p["A"] * p["omega"] * math.cos(phi), abs=1e-9)
     assert sol.durations[0] == pytest.approx(T, abs=1e-12)
+
+
+def _scheduled(sol, q, durations=None):
+    return scheduled_return(sol.bvp, sol.params, q, sol.durations if durations is None
+                            else durations, OPT.dense_points, OPT.verify_rtol, OPT.domain_tol)
+
+
+@pytest.mark.parametrize("amplitude", [0.0, 1e-6, 1e-3, 1e-2])
+def test_scheduled_return_is_the_event_driven_return_map(damped, amplitude):
+    """Returns along the gait's schedule (CVODES, events by Newton on their times) equal the
+    event-driven return map's at the same accuracy: both are adaptive at ~1e-13 relative
+    (AGREE above bounds two such half-strides); the start is perturbed along every
+    coordinate, up to the nonlinear range of the stability confirmation (1e-2)."""
+    sysm, sol = damped
+    q = sol.q0 + amplitude * np.array([1.0, -0.5, 0.7])
+    ref = ReturnMap(sysm, sol.params, mirrored=True, options=SIM).evaluate(q)
+    got = _scheduled(sol, q)
+    assert ref.success and got.success, got.message
+    assert np.max(np.abs(got.q - ref.q)) < AGREE
+    # the event times found are the simulator's (its events relative to the start)
+    times = [e.time for e in ref.simulation.events[1:]]
+    assert np.max(np.abs(np.cumsum(got.durations) - times)) < AGREE
+    # a poor duration estimate (20 % off) is corrected to the same return
+    again = _scheduled(sol, q, sol.durations * 1.2)
+    assert again.success and np.max(np.abs(again.q - got.q)) < AGREE
+
+
+@pytest.mark.parametrize(("q", "guard"), [([-0.1, 0.02, -0.77], "TD1"),
+                                           ([-0.32, 0.2, -2.0], "LO2")])
+def test_scheduled_return_refuses_a_start_that_leaves_the_schedule(damped, q, guard):
+    """Starts from which the event-driven simulator fires another word (the other leg lands
+    first at the end; leg 2 lifts off before leg 1): along the gait's schedule that guard
+    fires inside a segment, and the return says so instead of giving a number. A start on
+    the other spring's section piece is refused before integrating."""
+    sysm, sol = damped
+    sim = ReturnMap(sysm, sol.params, mirrored=True, options=SIM).evaluate(q).simulation
+    assert [e.name for e in sim.events] != list(sol.sequence)
+    wrong = _scheduled(sol, q)
+    assert not wrong.success and wrong.q is None
+    assert f"{guard} fires inside" in wrong.message
+    other = _scheduled(sol, [-0.5, -0.06, -0.3])
+    assert not other.success and "not on the guard of TD1" in other.message
+
+
+def test_confirmation_along_the_schedule_matches_the_event_driven_one(damped):
+    """The stability confirmation's default returns follow the schedule; with explicit
+    simulation options it uses the event-driven simulator. Their distances agree to the
+    accuracy of the returns (AGREE, absolute), so the fitted growth factors agree to
+    AGREE / noise (the smallest distance fitted, >= 1e-9): 1e-3."""
+    from edubot_opt.io.report import confirm_by_simulation
+
+    sysm, sol = damped
+    fast = confirm_by_simulation(sol)
+    slow = confirm_by_simulation(sol, options=SimOptions(rtol=1e-12, atol=1e-14, t_max=5.0))
+    assert fast.simulator == "schedule" and slow.simulator == "event-driven"
+    assert fast.agree and slow.agree
+    assert abs(fast.observed - slow.observed) < 1e-3
+    assert np.max(np.abs(np.subtract(fast.distances, slow.distances))) < 1e-10
+    assert fast.to_dict()["simulator"] == "schedule"

@@ -30,6 +30,8 @@ import numpy as np
 from edubot_opt.core.errors import OptionError
 from edubot_opt.core.jsonio import multiplier_record, to_jsonable
 from edubot_opt.model.presets import Preset, get_preset, preset_names
+from edubot_opt.orbit.solve import SolveOptions
+from edubot_opt.orbit.verify import scheduled_return
 from edubot_opt.sim.returnmap import ReturnMap
 from edubot_opt.sim.simulate import SimOptions
 
@@ -80,6 +82,12 @@ class Confirmation:
         Indices ``n`` of the distances used by the fit.
     amplitude, rtol, atol
         Settings of the check.
+    simulator
+        What simulated the returns: ``'schedule'`` (CVODES along the gait's event
+        schedule, every guard and domain condition checked:
+        :func:`~edubot_opt.orbit.verify.scheduled_return`), ``'event-driven'``
+        (the adaptive simulator of :class:`~edubot_opt.sim.returnmap.ReturnMap`,
+        for returns that leave the schedule), or both joined by ``'+'``.
     """
 
     observed: float
@@ -94,6 +102,7 @@ class Confirmation:
     atol: float = CONFIRM_ATOL
     #: set by :func:`confirm_by_simulation`; derived from ``agree`` and ``observed`` otherwise
     status: ConfirmationStatus | None = None
+    simulator: str = ""
 
     def __post_init__(self) -> None:
         if self.status is None:
@@ -120,6 +129,7 @@ class Confirmation:
             "amplitude": float(self.amplitude),
             "distances": [float(d) for d in self.distances],
             "fit": list(self.fit),
+            "simulator": self.simulator,
         })
 
     def _repr_markdown_(self) -> str:
@@ -215,23 +225,46 @@ def confirm_by_simulation(
     P = ReturnMap(sol.system, sol.params, mirrored=fl.mirrored, options=opts)
     q0 = np.asarray(sol.q0, float)
     n_hs = sol.half_strides  # one return of a period-n gait is its n-half-stride map
+    used: set[str] = set()
+    # with the default simulation, each return follows the gait's event schedule in C
+    # (a perturbation inside the linear range keeps the events; any return that does
+    # not, e.g. an unstable gait leaving, is simulated by the event-driven simulator)
+    scheduled = (options is None and getattr(sol, "bvp", None) is not None
+                 and not sol.bvp.schedule.zero_segments)
+    durations = np.asarray(sol.durations, float)
+
+    def returned(q):
+        nonlocal durations
+        if scheduled:
+            so = getattr(getattr(sol, "solver", None), "options", None) or SolveOptions()
+            r = scheduled_return(sol.bvp, sol.params, q, durations, so.dense_points,
+                                 so.verify_rtol, so.domain_tol)
+            if r.success:
+                used.add("schedule")
+                durations = r.durations
+                return r.q, None
+        r = P.evaluate(q, crossings=n_hs)
+        used.add("event-driven")
+        return (r.q, None) if r.success else (None, r.message)
+
     if noise is None:
-        r0 = P.evaluate(q0, crossings=n_hs)
-        offset = float(np.linalg.norm(r0.q - q0)) if r0.success else math.inf
+        r0, _ = returned(q0)
+        offset = float(np.linalg.norm(r0 - q0)) if r0 is not None else math.inf
         noise = max(1e-9, 100.0 * offset)
     q = q0 + amplitude * direction
     dist = [float(np.linalg.norm(q - q0))]
     stop = f"{half_strides} returns"
     for _ in range(half_strides):
-        r = P.evaluate(q, crossings=n_hs)
-        if not r.success:
-            stop = f"no return after {len(dist) - 1} returns ({r.message})"
+        q_next, why = returned(q)
+        if q_next is None:
+            stop = f"no return after {len(dist) - 1} returns ({why})"
             break
-        q = r.q
+        q = q_next
         dist.append(float(np.linalg.norm(q - q0)))
         if dist[-1] > nonlinear:
             stop = f"the distance left the linear range (> {nonlinear:g}) after {len(dist) - 1}"
             break
+    simulator = "+".join(k for k in ("schedule", "event-driven") if k in used)
     d = np.array(dist)
     use = np.nonzero((d > noise) & (d <= nonlinear))[0]
     if len(use) < 3:
@@ -240,6 +273,7 @@ def confirm_by_simulation(
             f"could not measure the growth: only {len(use)} of {len(d)} distances lie between "
             f"the noise floor {noise:.2g} and {nonlinear:g} ({stop})",
             mult, tuple(dist), tuple(int(i) for i in use), amplitude, rtol, atol,
+            simulator=simulator,
         )
     slope = np.polyfit(use.astype(float), np.log(d[use]), 1)[0]
     observed = float(math.exp(slope))
@@ -251,7 +285,7 @@ def confirm_by_simulation(
            f"{per} (fit over n = {use[0]}..{use[-1]}, {stop}); this {verdict} "
            f"|multiplier| = {predicted:.6g} (tolerance {tol:.3g})")
     return Confirmation(observed, predicted, agree, msg, mult, tuple(dist),
-                        tuple(int(i) for i in use), amplitude, rtol, atol)
+                        tuple(int(i) for i in use), amplitude, rtol, atol, simulator=simulator)
 
 
 # ------------------------------------------------------------------ report

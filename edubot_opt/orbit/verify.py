@@ -49,7 +49,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from edubot_opt.orbit.transcription import ShootingBVP
 
 __all__ = ["RTOL_FACTOR", "MIN_RTOL", "OrbitSamples", "cvodes_rtol", "mode_flow", "mode_checks",
-           "integrate_orbit", "segment_states", "guard_firing", "verify_orbit"]
+           "integrate_orbit", "segment_states", "guard_firing", "verify_orbit",
+           "ScheduledReturn", "scheduled_return"]
 
 #: CVODES' ``reltol`` per unit ``verify_rtol`` (its global error is 10-100x its tolerance)
 RTOL_FACTOR = 1e-2
@@ -404,3 +405,130 @@ def verify_orbit(system: HybridSystem, bvp: ShootingBVP, w, p,
                                  status=AdmissibilityStatus.DOMAIN, margin=dmin)
         errs.append(float(np.max(np.abs(orbit.X[j][:, -1] - ends[j]))))
     return Admissibility(True, "all segments admissible", None, float(max(errs)), tuple(errs))
+
+
+@dataclass(frozen=True)
+class ScheduledReturn:
+    """One return of :func:`scheduled_return`.
+
+    Attributes
+    ----------
+    success, message
+        Whether the flow from ``q`` followed the schedule to its last event (else why not).
+    q
+        Chart coordinates of the return (after the section symmetry of a mirrored
+        schedule); ``None`` on failure.
+    durations
+        The segment durations of this return (event to event).
+    """
+
+    success: bool
+    message: str
+    q: np.ndarray | None = None
+    durations: np.ndarray | None = None
+
+
+#: Newton iterations on an event time before :func:`scheduled_return` gives up
+EVENT_NEWTON = 12
+
+
+def scheduled_return(bvp: ShootingBVP, p, q, durations, n: int, verify_rtol: float,
+                     domain_tol: float) -> ScheduledReturn:
+    """The return map from chart point ``q`` along ``bvp``'s event schedule, by CVODES.
+
+    A simulation that knows which events come next: ``q`` is lifted onto the
+    section, the schedule's first reset applied, and each segment integrated
+    (:func:`mode_flow`, ``n`` samples) over a duration estimate and then to its
+    scheduled event by Newton iterations on the event time (each a short CVODES
+    integration), to rounding. Every guard, terminal and domain condition of the
+    mode is checked on the samples before the event and at it, with the rules of
+    :func:`verify_orbit`; where the flow leaves the schedule (another guard fires,
+    the scheduled one is not crossed, the domain is left, the integration fails)
+    the result is a failure that says so, and the caller falls back on the
+    event-driven simulator. The end state of the last segment is mirrored (a
+    ``symmetry``-closed schedule) and charted, as
+    :class:`~edubot_opt.sim.returnmap.ReturnMap` does.
+
+    Parameters
+    ----------
+    bvp
+        The BVP whose schedule is followed (its durations are not used).
+    p
+        Model parameters.
+    q
+        Chart coordinates of the start.
+    durations
+        Duration estimates per segment (e.g. the gait's, or the previous return's).
+    n
+        Samples per segment.
+    verify_rtol, domain_tol
+        As in :class:`~edubot_opt.orbit.solve.SolveOptions`.
+    """
+    system, sch = bvp.system, bvp.schedule
+    reltol = cvodes_rtol(verify_rtol)
+    p = np.asarray(p, float).ravel()
+    T = np.asarray(durations, float).ravel().copy()
+    if sch.zero_segments:
+        return ScheduledReturn(False, "the schedule has zero-duration segments")
+    tr0 = sch.transitions[0]
+    z0 = np.asarray(system.function("lift")(q, p)).ravel()
+    g0 = float(np.asarray(system.guard(tr0.source, tr0.name)(z0, p)).ravel()[0])
+    if not abs(g0) <= domain_tol:
+        return ScheduledReturn(False, f"the lifted start is not on the guard of {tr0.name}")
+    x = _tools(system, tr0.source, n, reltol).reset(tr0.name)(z0, p)[0]
+    x_end = x
+    for j, m in enumerate(sch.modes):
+        tools = _tools(system, m, n, reltol)
+        tr = sch.transitions[j + 1]
+        names = [t.name for t in system.transitions_from(m)] + [t.name for t in system.terminals]
+        for _ in range(3):  # re-sampled when the event is more than a grid spacing away
+            try:
+                with np.errstate(all="ignore"):
+                    Xj = tools.states(x, p, float(T[j]))
+            except RuntimeError:
+                return ScheduledReturn(False, f"segment {j} ({m}): the integration failed")
+            xe, shift = Xj[:, -1], 0.0
+            for _ in range(EVENT_NEWTON):
+                rate, dt, _, Ge, De, xplus = tools.event(tr.name)(xe, p)
+                rate, dt = float(rate[0]), float(dt[0])
+                if not (rate > 0 and math.isfinite(dt)):
+                    return ScheduledReturn(False, f"segment {j} ({m}): the guard of {tr.name} "
+                                           "is not crossed in its direction")
+                if abs(dt) <= 4 * np.finfo(float).eps * max(1.0, float(T[j])):
+                    break
+                try:
+                    with np.errstate(all="ignore"):
+                        # the segment's own integrator (nothing more to build)
+                        xe = tools.states(xe, p, dt)[:, -1]
+                except RuntimeError:
+                    return ScheduledReturn(False, f"segment {j} ({m}): the integration failed")
+                shift += dt
+            else:
+                return ScheduledReturn(False, f"segment {j} ({m}): the event time of "
+                                       f"{tr.name} did not converge")
+            if T[j] + shift <= 0:
+                return ScheduledReturn(False, f"segment {j} ({m}): no event after the start")
+            spacing = T[j] / (n - 1)
+            T[j] += shift
+            if abs(shift) <= spacing:
+                break
+        else:
+            return ScheduledReturn(False, f"segment {j} ({m}): the event time of {tr.name} "
+                                   "kept moving")
+        if not np.all(np.isfinite(Xj)) or not np.all(np.isfinite(xe)):
+            return ScheduledReturn(False, f"segment {j} ({m}): non-finite states")
+        keep = np.linspace(0.0, T[j] - shift, n) < T[j]
+        Gj, Dj = tools.checks(Xj, np.tile(p, n))
+        Gj = np.column_stack([Gj.reshape(n, -1).T[:, keep], Ge])
+        Dj = np.column_stack([Dj.reshape(n, -1).T[:, keep], De])
+        for k, name in enumerate(names):
+            if guard_firing(Gj[k], name == tr.name, domain_tol) is not None:
+                return ScheduledReturn(False, f"segment {j} ({m}): {name} fires inside the "
+                                       "segment")
+        if Dj.size and float(np.min(Dj)) < -domain_tol:
+            return ScheduledReturn(False, f"segment {j} ({m}): the domain is left")
+        x_end, x = xe, xplus
+    if bvp.options.closing == "symmetry":
+        x_end = np.asarray(system.function("symmetry")(x_end, p)).ravel()
+    q_next = np.asarray(system.function("chart")(x_end, p)).ravel()
+    return ScheduledReturn(True, "returned along the schedule", q_next, T)
