@@ -298,9 +298,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         bar = tqdm(total=total, unit="point", file=sys.stderr, leave=False, desc="sweep")
 
     def progress(pr) -> None:
-        # the points this run solves: those done and those it may still reach (points
-        # taken from --out and points no region reaches are not counted)
-        bar.total = pr.new + pr.pending
+        # the points this run solves: those done, running and those a region may still
+        # reach (points taken from --out and points no region reaches, recorded as
+        # not_reached unsolved, are not counted)
+        bar.total = pr.new + pr.reachable
         bar.n = pr.new
         bar.set_postfix_str(f"front {pr.wave}, {pr.counts['converged']} converged",
                             refresh=False)

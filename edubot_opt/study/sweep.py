@@ -970,13 +970,40 @@ def solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
 
 
 # ================================================================= backends
+class _Feed:
+    """The chunks of tasks a backend is to solve, added to while it runs (dataflow).
+
+    A backend takes chunks from the feed whenever it can start them and yields
+    each finished chunk; the sweep adds the chunks that finish made ready before
+    the backend resumes. The backend is done when the feed is empty and nothing
+    it started is running.
+    """
+
+    def __init__(self, chunks: Iterable[list[_Task]] = ()) -> None:
+        self._queue: list[list[_Task]] = [list(c) for c in chunks]
+
+    def put(self, chunk: Sequence[_Task]) -> None:
+        self._queue.append(list(chunk))
+
+    def take(self, n: int | None = None) -> list[list[_Task]]:
+        """The first ``n`` queued chunks (all with ``None``), removed from the feed."""
+        k = len(self._queue) if n is None else max(0, n)
+        out, self._queue = self._queue[:k], self._queue[k:]
+        return out
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+
 class _SerialBackend:
     name = "serial"
     workers = 1
 
-    def run(self, doc, chunks) -> Iterator[tuple[list[_Task], list[PointOutcome] | Exception]]:
-        for chunk in chunks:
-            yield chunk, solve_chunk(doc, chunk)
+    def run(self, doc, feed: _Feed
+            ) -> Iterator[tuple[list[_Task], list[PointOutcome] | Exception]]:
+        while len(feed):
+            for chunk in feed.take(1):
+                yield chunk, solve_chunk(doc, chunk)
 
     def close(self, abandon: bool = False) -> None:
         pass
@@ -1056,57 +1083,82 @@ class _PoolBackend:
         self.replaced += 1
         self.warm(doc)
 
-    def run(self, doc, chunks):
-        from concurrent.futures.process import BrokenProcessPool
+    def _solo(self, chunk, losses) -> bool:
+        """A chunk with a task on its last try runs alone (its loss is then its own)."""
+        return any(0 < losses.get(t.index, 0) >= self.retries for t in chunk)
 
-        todo = [list(c) for c in chunks]
-        losses: dict[int, int] = {}  # task index -> times lost with a worker
-        while todo:
-            # a task lost ``retries`` times has its last try alone, so its loss is its own,
-            # not that of a task that broke the pool beside it
-            solo = any(losses.get(t.index, 0) >= self.retries for c in todo for t in c)
-            lost: list = []
-            for group in ([[c] for c in todo] if solo else [todo]):
-                n = len(lost)
-                yield from self._round(doc, group, lost)
-                if len(lost) > n and self._own:
-                    self._renew(doc)  # a broken pool takes no more tasks
-            todo = []
-            if lost and not self._own:
-                for c in lost:
-                    yield c, BrokenProcessPool("a worker process of the given executor died")
-                break
-            for c in lost:
-                for t in c:
-                    losses[t.index] = losses.get(t.index, 0) + 1
-                    if losses[t.index] > self.retries:
-                        yield [t], _LostWorker(
-                            f"the worker process solving this point died {losses[t.index]} "
-                            "times (killed, out of memory or a crash in native code); the "
-                            "point is tried again when the sweep is run again")
-                    else:
-                        todo.append([t])  # alone: a point that kills its worker takes
-                        # fewer others with it
+    def run(self, doc, feed: _Feed):
+        """Solve the feed's chunks as they come; a chunk lost with a worker is retried.
 
-    def _round(self, doc, chunks, lost: list):
-        """Solve ``chunks`` on the pool; those lost with a worker are appended to ``lost``."""
+        A pool broken by a lost worker takes no more tasks: the tasks running in
+        it are lost with it, the pool is replaced once they are all collected,
+        and each lost task is resubmitted on its own (a task on its last try
+        alone, so its loss is its own, not that of a task that broke the pool
+        beside it). A task lost more than ``retries`` times is yielded with a
+        :class:`_LostWorker`.
+        """
         import concurrent.futures as cf
         from concurrent.futures.process import BrokenProcessPool
 
-        futs: dict = {}
+        queue: list[list[_Task]] = []  # chunks taken from the feed, not yet submitted
+        losses: dict[int, int] = {}  # task index -> times lost with a worker
+        futs: dict = {}  # running future -> chunk
+        lost: list[list[_Task]] = []
+        broken = False
         try:
-            for c in chunks:
-                try:
-                    futs[self.executor.submit(solve_chunk, doc, c)] = c
-                except BrokenProcessPool:  # a worker died between two fronts
-                    lost.append(c)
-            for f in cf.as_completed(futs):
-                try:
-                    yield futs[f], f.result()
-                except BrokenProcessPool:
-                    lost.append(futs[f])
-                except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
-                    yield futs[f], exc
+            while True:
+                queue.extend(feed.take())
+                while queue and not broken:
+                    c = queue[0]
+                    if futs and (self._solo(c, losses)
+                                 or any(self._solo(r, losses) for r in futs.values())):
+                        break  # a solo chunk waits for the pool to drain, then runs alone
+                    queue.pop(0)
+                    try:
+                        futs[self.executor.submit(solve_chunk, doc, c)] = c
+                    except BrokenProcessPool:  # a worker died between two tasks
+                        lost.append(c)
+                        broken = True
+                if not futs:
+                    if lost:
+                        if not self._own:  # not ours to replace: its tasks fail
+                            for c in lost:
+                                yield c, BrokenProcessPool(
+                                    "a worker process of the given executor died")
+                            lost, broken = [], False
+                            continue
+                        self._renew(doc)  # a broken pool takes no more tasks
+                        retry = []
+                        for c in lost:
+                            for t in c:
+                                losses[t.index] = losses.get(t.index, 0) + 1
+                                if losses[t.index] > self.retries:
+                                    yield [t], _LostWorker(
+                                        f"the worker process solving this point died "
+                                        f"{losses[t.index]} times (killed, out of memory or "
+                                        "a crash in native code); the point is tried again "
+                                        "when the sweep is run again")
+                                else:
+                                    retry.append([t])  # alone: a point that kills its
+                                    # worker takes fewer others with it
+                        queue[:0] = retry
+                        lost, broken = [], False
+                        continue
+                    if not queue and not len(feed):
+                        return
+                    continue
+                done, _ = cf.wait(list(futs), return_when=cf.FIRST_COMPLETED)
+                for f in done:
+                    c = futs.pop(f)
+                    try:
+                        res = f.result()
+                    except BrokenProcessPool:
+                        lost.append(c)
+                        broken = True
+                        continue
+                    except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
+                        res = exc
+                    yield c, res
         finally:
             for f in futs:
                 f.cancel()
@@ -1218,22 +1270,30 @@ class _DaskBackend:
         self._token = os.urandom(4).hex()
         self._n = 0
 
-    def run(self, doc, chunks):
+    def run(self, doc, feed: _Feed):
         from distributed import as_completed
 
-        futs = {}
-        for c in chunks:
-            self._n += 1
-            f = self.client.submit(solve_chunk, doc, c, pure=False,
-                                   key=f"edubot-sweep-{self._token}-{self._n}")
-            futs[f.key] = (f, c)
+        futs: dict = {}
+        ac = as_completed(loop=self.client.loop)
+
+        def submit() -> None:
+            for c in feed.take():
+                self._n += 1
+                f = self.client.submit(solve_chunk, doc, c, pure=False,
+                                       key=f"edubot-sweep-{self._token}-{self._n}")
+                futs[f.key] = (f, c)
+                ac.add(f)
+
+        submit()
         try:
-            for f in as_completed([f for f, _ in futs.values()], loop=self.client.loop):
-                c = futs[f.key][1]
+            for f in ac:
+                c = futs.pop(f.key)[1]
                 try:
-                    yield c, f.result()
+                    res = f.result()
                 except Exception as exc:  # noqa: BLE001 - e.g. a killed worker
-                    yield c, exc
+                    res = exc
+                yield c, res
+                submit()  # what the finished chunk made ready
         finally:
             for f, _ in futs.values():
                 f.cancel()
@@ -1754,9 +1814,13 @@ class SweepProgress:
     new: int  #: points computed in this call
     counts: Mapping[str, int]
     wave: int
-    #: points without a result yet: at most this many more are solved by this call (those
-    #: no region reaches are recorded as ``not_reached`` at the end, unsolved)
+    #: points without a result yet (those no region reaches are recorded as ``not_reached``
+    #: at the end, unsolved)
     pending: int = 0
+    #: points this call may still solve: those running, those a converged or running point
+    #: reaches through points without a result, and restarts still to come (at most
+    #: ``pending``; ``new + reachable`` is what this call solves if all of them converge)
+    reachable: int = 0
 
 
 @dataclass
@@ -2020,7 +2084,9 @@ class _Sweep:
         """``(kind, wave, points)`` of the next front, by the rules of the module docstring."""
         store, opt, nbrs = self.store, self.opt, self.nbrs
         pending = store.status == Status.PENDING
-        if store.front is not None:
+        if store.front is not None and store.front["kind"] == "scratch":
+            # a restart (or start) front is solved as a whole: resume it; the points of
+            # neighbour fronts are derived from the converged points (the same ones)
             pts = [i for i in store.front["points"] if pending[i]]
             if pts:
                 return store.front["kind"], store.front["wave"], pts
@@ -2049,21 +2115,100 @@ class _Sweep:
         return None
 
     def tasks_for(self, kind: str, wave: int, pts: list[int]) -> list[_Task]:
+        return [self.task_for(kind, wave, i) for i in pts]
+
+    def task_for(self, kind: str, wave: int, i: int) -> _Task:
+        """Point ``i`` solved in front ``wave``: from scratch, or seeded by its converged
+        neighbours of front ``wave - 1`` (at most ``neighbours``, by flat index)."""
         store, P, energies = self.store, self.P, self.energies
-        out_tasks = []
-        conv = store.status == Status.CONVERGED
-        for i in pts:
-            if kind == "scratch":
-                seeds: tuple[_Seed, ...] = (_Seed("scratch"),)
-            else:
-                cand = [int(j) for j in self.nbrs[i] if j >= 0 and conv[j]
-                        and store.wave[j] == wave - 1]
-                seeds = tuple(_Seed("neighbour", j, store.words[store.sequence_id[j]],
-                                    store.nodes[j], store.w[j], store.q0[j].copy(), P[j],
-                                    energies[j])
-                              for j in cand[: self.opt.neighbours])
-            out_tasks.append(_Task(i, P[i], energies[i], seeds, self.opt.fallback))
-        return out_tasks
+        if kind == "scratch":
+            seeds: tuple[_Seed, ...] = (_Seed("scratch"),)
+        else:
+            conv = store.status == Status.CONVERGED
+            cand = [int(j) for j in self.nbrs[i] if j >= 0 and conv[j]
+                    and store.wave[j] == wave - 1]
+            seeds = tuple(_Seed("neighbour", j, store.words[store.sequence_id[j]],
+                                store.nodes[j], store.w[j], store.q0[j].copy(), P[j],
+                                energies[j])
+                          for j in cand[: self.opt.neighbours])
+        return _Task(i, P[i], energies[i], seeds, self.opt.fallback)
+
+    def ready(self, running: Mapping[int, int]) -> list[tuple[int, int]]:
+        """``(wave, point)`` of the open points whose front and seeds are final.
+
+        An open point with a converged neighbour belongs to front ``k``, one after
+        the earliest front among its converged neighbours, once no neighbour still
+        being solved (``running``: point -> its front) or still open can end up
+        converged in a front before ``k``: its seeds (the converged neighbours of
+        front ``k - 1``) are then those the front-by-front order gives, whatever
+        finished first. The bound on an open point's front is the shortest path to
+        it from a converged or running point through open points (each of them
+        may yet converge), cut off at the largest ``k`` asked about.
+        """
+        store, nbrs = self.store, self.nbrs
+        big = np.iinfo(np.int32).max // 2
+        n = store.n
+        run = np.zeros(n, bool)
+        run_wave = np.full(n, big, np.int64)
+        if running:
+            idx = np.fromiter(running.keys(), np.int64, len(running))
+            run[idx] = True
+            run_wave[idx] = np.fromiter(running.values(), np.int64, len(running))
+        conv = (store.status == Status.CONVERGED) & ~run
+        opened = self.open_points() & ~run
+        has = nbrs >= 0
+        nb = np.where(has, nbrs, 0)
+        conv_wave = np.where(conv, store.wave.astype(np.int64), big)
+        k = np.where(has, conv_wave[nb], big).min(axis=1) + 1
+        cand = opened & (k < big)
+        if not np.any(cand):
+            return []
+        kmax = int(k[cand].max())
+        bound = np.minimum(conv_wave, run_wave)
+        while True:  # relax the open points' bounds (values >= kmax block nothing)
+            m = np.where(has, bound[nb], big).min(axis=1) + 1
+            new = np.where(opened & (m < kmax) & (m < bound), m, bound)
+            if np.array_equal(new, bound):
+                break
+            bound = new
+        unresolved = np.where(run | opened, bound, big)
+        low = np.where(has, unresolved[nb], big).min(axis=1)
+        ok = cand & (low >= k)
+        return sorted((int(k[i]), int(i)) for i in np.nonzero(ok)[0])
+
+    def reachable(self, running: Mapping[int, int] | None = None) -> int:
+        """Points without a result that this call may still solve.
+
+        Those a converged or running point reaches through open points, and the
+        restart lattice where restarts are still to come; the others will be
+        ``not_reached``, never solved.
+        """
+        store, nbrs = self.store, self.nbrs
+        pending = store.status == Status.PENDING
+        run = np.zeros(store.n, bool)
+        run[list(running or ())] = True
+        opened = self.open_points() & ~run
+        reach = (store.status == Status.CONVERGED) | run
+        has = nbrs >= 0
+        nb = np.where(has, nbrs, 0)
+        while True:
+            new = reach | (opened & np.any(has & reach[nb], axis=1))
+            if np.array_equal(new, reach):
+                break
+            reach = new
+        out = reach & pending
+        opt = self.opt
+        if store.front is not None and store.front.get("kind") == "scratch":
+            out[[i for i in store.front["points"] if pending[i]]] = True
+        if opt.restart_stride and (opt.islands or not np.any(store.status == Status.CONVERGED)):
+            s = opt.restart_stride
+            idx = np.array(np.unravel_index(np.arange(store.n), store.shape))
+            out |= pending & np.all(idx % s == 0, axis=0)
+        if not np.any(store.wave >= 0):
+            out[[i for i in self.start_pts if pending[i]]] = True
+        n = int(np.sum(out & ~run))
+        limit = self.opt.max_points or math.inf
+        return int(min(n, max(0, limit - self.dispatched)))
 
     def mark_unreached(self) -> None:
         """Nothing converged reaches the pending points: record why (never tried, so
@@ -2083,32 +2228,92 @@ class _Sweep:
         store.front = None
         self.exhausted = True
 
+    def record(self, chunk, res, waves: Mapping[int, int]) -> None:
+        """Record a finished chunk (its points solved in front ``waves[i]``)."""
+        store = self.store
+        if isinstance(res, Exception):
+            text = (str(res) if isinstance(res, _LostWorker) else
+                    f"task failed: {type(res).__name__}: {' '.join(str(res).split())}")
+            res = [PointOutcome(t.index, Status.FAILED, text) for t in chunk]
+        for r in res:
+            store.record(r, waves[r.index])
+            self.solves += r.attempts
+            self.touched.add(r.index)
+
+    def report(self, wave: int, running: Mapping[int, int] | None = None) -> None:
+        running = running or {}
+        if self.progress is not None:
+            store = self.store
+            pending = int(np.sum(store.status == Status.PENDING))
+            self.progress(SweepProgress(store.n - pending, store.n, len(self.touched),
+                                        self.counts(), wave, pending,
+                                        len(running) + self.reachable(running)))
+
+    def checkpoint(self) -> None:
+        if (self.path is not None
+                and time.monotonic() - self.last_save >= self.opt.checkpoint_seconds):
+            self.save()
+
     def run_front(self, backend, doc: dict, front: tuple[str, int, list[int]],
                   limit: float) -> None:
-        """Solve (up to ``limit`` dispatched points of) one front and record the outcomes."""
+        """Solve (up to ``limit`` dispatched points of) a front from scratch, as a whole."""
         store = self.store
         kind, wave, pts = front
         pts = pts[: int(min(len(pts), limit - self.dispatched))]
         store.front = {"kind": kind, "wave": wave, "points": front[2]}
         tasks = self.tasks_for(kind, wave, pts)
-        chunks = _chunks(tasks, backend.workers * self.opt.chunks_per_worker)
+        feed = _Feed(_chunks(tasks, backend.workers * self.opt.chunks_per_worker))
+        self.dispatched += len(tasks)
         # a lone start point is solved here while the workers start up (same code,
         # same numbers); everything after it goes to the backend
         runner = _SerialBackend() if kind == "scratch" and len(tasks) == 1 else backend
-        for chunk, res in runner.run(doc, chunks):
-            if isinstance(res, Exception):
-                text = (str(res) if isinstance(res, _LostWorker) else
-                        f"task failed: {type(res).__name__}: {' '.join(str(res).split())}")
-                res = [PointOutcome(t.index, Status.FAILED, text) for t in chunk]
-            for r in res:
-                store.record(r, wave)
-                self.solves += r.attempts
-                self.touched.add(r.index)
-            self.dispatched += len(res)
-            if self.progress is not None:
-                pending = int(np.sum(store.status == Status.PENDING))
-                self.progress(SweepProgress(store.n - pending, store.n, len(self.touched),
-                                            self.counts(), wave, pending))
+        waves = {t.index: wave for t in tasks}
+        for chunk, res in runner.run(doc, feed):
+            self.record(chunk, res, waves)
+            self.report(wave)
+        self.checkpoint()
+
+    def run_dataflow(self, backend, doc: dict, limit: float) -> None:
+        """Solve the points seeded by neighbours, each as soon as its seeds are final.
+
+        A point is dispatched the moment :meth:`ready` says its front and seeds
+        can no longer change, so no worker waits for a whole front to finish; the
+        seeds, and so the results, are those of the front-by-front order on every
+        backend and worker count. Runs until no point is ready or running, or
+        ``limit`` points are dispatched.
+        """
+        store = self.store
+        running: dict[int, int] = {}
+        feed = _Feed()
+        # a batch of ready points is split for load balance against per-task overhead
+        n_split = backend.workers * self.opt.chunks_per_worker
+
+        def dispatch() -> None:
+            room = limit - self.dispatched
+            if room <= 0:
+                return
+            todo = self.ready(running)
+            todo = todo[: int(min(len(todo), room))]
+            if not todo:
+                return
+            tasks = []
+            for k, i in todo:
+                running[i] = k
+                tasks.append(self.task_for("neighbour", k, i))
+            self.dispatched += len(tasks)
+            for c in _chunks(tasks, n_split):
+                feed.put(c)
+            store.front = {"kind": "neighbour", "wave": min(running.values()),
+                           "points": sorted(running)}
+
+        dispatch()
+        for chunk, res in backend.run(doc, feed):
+            waves = {t.index: running.pop(t.index) for t in chunk}
+            self.record(chunk, res, waves)
+            dispatch()
+            self.report(max(waves.values()), running)
+            self.checkpoint()
+        store.front = None
 
     def run(self, backend, doc: dict) -> None:
         """Fronts until none is left (``complete``) or ``max_points`` are dispatched."""
@@ -2120,10 +2325,10 @@ class _Sweep:
                 return
             if self.dispatched >= limit:
                 return
-            self.run_front(backend, doc, front, limit)
-            if (self.path is not None
-                    and time.monotonic() - self.last_save >= self.opt.checkpoint_seconds):
-                self.save()
+            if front[0] == "neighbour":
+                self.run_dataflow(backend, doc, limit)
+            else:
+                self.run_front(backend, doc, front, limit)
 
 
 def run_sweep(
