@@ -1044,129 +1044,189 @@ def _die_with_parent(parent: int) -> None:
 
 
 class _PoolBackend:
-    """A local process pool; a pool broken by a lost worker is replaced and its tasks retried.
+    """Local worker processes; a worker lost with its process is replaced, its tasks retried.
 
-    A task lost with a worker (killed, out of memory, a crash in native code) is
-    resubmitted to a fresh pool on its own, up to ``retries`` times; only then
-    are its points recorded as ``failed`` with the reason (and tried again by a
-    later run with the same file). Results never depend on which worker ran a task.
+    Each worker is a pool of one process of its own, so a task can be sent to the
+    worker that solved its seed: that worker holds the solvers of the seed's
+    event word and of the words re-posed near it, built once per worker (a
+    solver takes longer to build than a point takes to solve), and a task goes
+    to another worker only when that one would otherwise stand idle. A task lost
+    with a worker (killed, out of memory, a crash in native code) is resubmitted
+    to a fresh worker on its own, up to ``retries`` times, the last time with no
+    task queued beside it; only then are its points recorded as ``failed`` with
+    the reason (and tried again by a later run with the same file). Results
+    never depend on which worker ran a task.
     """
 
     name = "processes"
+    #: tasks in flight per worker: the one it runs (a task queued behind a long one could
+    #: not go to a worker that becomes idle meanwhile)
+    DEPTH = 1
 
     def __init__(self, workers: int, executor=None, retries: int = 2) -> None:
         self.workers = workers
         self.retries = retries
         self._own = executor is None
-        self.executor = executor or self._new()
-        self.replaced = 0  #: pools replaced after a lost worker
+        self.executors = [self._new() for _ in range(workers)] if self._own else [executor]
+        self.depth = self.DEPTH if self._own else self.DEPTH * workers
+        self.replaced = 0  #: workers replaced after a lost process
+        self.owner: dict[int, int] = {}  #: grid point -> the worker that solved it
+
+    @property
+    def executor(self):
+        return self.executors[0]
 
     def _new(self):
         import concurrent.futures as cf
         import multiprocessing
 
         # spawn: no fork of a process holding solver threads, tqdm's monitor or a Dask loop
-        return cf.ProcessPoolExecutor(max_workers=self.workers,
+        return cf.ProcessPoolExecutor(max_workers=1,
                                       mp_context=multiprocessing.get_context("spawn"),
                                       initializer=_die_with_parent, initargs=(os.getpid(),))
 
     def warm(self, doc) -> None:
         """Start the worker processes now (they import while this process works)."""
         self._doc = doc
-        self._warming = [self.executor.submit(warm_up, doc) for _ in range(self.workers)]
+        per = 1 if self._own else self.workers
+        self._warming = [ex.submit(warm_up, doc) for ex in self.executors for _ in range(per)]
 
-    def _renew(self, doc) -> None:
-        if not self._own:
-            return
-        self._kill()
-        self.executor = self._new()
+    def _renew(self, slot: int, doc) -> None:
+        self._kill(self.executors[slot])
+        self.executors[slot] = self._new()
         self.replaced += 1
-        self.warm(doc)
+        self._warming.append(self.executors[slot].submit(warm_up, doc))
 
     def _solo(self, chunk, losses) -> bool:
         """A chunk with a task on its last try runs alone (its loss is then its own)."""
         return any(0 < losses.get(t.index, 0) >= self.retries for t in chunk)
 
+    def _preferred(self, chunk) -> int | None:
+        """The worker that solved the chunk's first seed (it holds that seed's solvers)."""
+        seeds = chunk[0].seeds
+        if seeds and seeds[0].kind == "neighbour":
+            return self.owner.get(seeds[0].index)
+        return None
+
+    def _pick(self, queue, slot: int, load, losses, full, steal: bool) -> int | None:
+        """Index in ``queue`` of the chunk worker ``slot`` (with room) takes next, if any.
+
+        Its own (seeded by a point it solved) first, or one no worker holds the
+        solvers of, or one whose worker is full; with ``steal`` (the worker is
+        idle and nobody else took the rest), the first waiting.
+        """
+        for k, c in enumerate(queue):
+            if load[slot] and self._solo(c, losses):
+                continue  # a chunk on its last try goes to an idle worker only
+            pref = self._preferred(c)
+            if pref == slot or pref is None or full(pref):
+                return k
+        return 0 if steal and queue and not load[slot] else None
+
     def run(self, doc, feed: _Feed):
         """Solve the feed's chunks as they come; a chunk lost with a worker is retried.
 
-        A pool broken by a lost worker takes no more tasks: the tasks running in
-        it are lost with it, the pool is replaced once they are all collected,
-        and each lost task is resubmitted on its own (a task on its last try
-        alone, so its loss is its own, not that of a task that broke the pool
-        beside it). A task lost more than ``retries`` times is yielded with a
-        :class:`_LostWorker`.
+        A worker whose process died takes no more tasks: the tasks in flight in it
+        are lost with it, it is replaced once they are all collected, and each
+        lost task is resubmitted on its own. A task lost more than ``retries``
+        times is yielded with a :class:`_LostWorker`.
         """
         import concurrent.futures as cf
         from concurrent.futures.process import BrokenProcessPool
 
+        n = len(self.executors)
         queue: list[list[_Task]] = []  # chunks taken from the feed, not yet submitted
         losses: dict[int, int] = {}  # task index -> times lost with a worker
-        futs: dict = {}  # running future -> chunk
-        lost: list[list[_Task]] = []
-        broken = False
+        futs: dict = {}  # future in flight -> (worker, chunk)
+        load = [0] * n
+        solo = [False] * n  # the worker runs a chunk on its last try: nothing beside it
+        broken = [False] * n
+        lost: list[list] = [[] for _ in range(n)]
+
+        def full(slot: int) -> bool:
+            return broken[slot] or solo[slot] or load[slot] >= self.depth
+
         try:
             while True:
                 queue.extend(feed.take())
-                while queue and not broken:
-                    c = queue[0]
-                    if futs and (self._solo(c, losses)
-                                 or any(self._solo(r, losses) for r in futs.values())):
-                        break  # a solo chunk waits for the pool to drain, then runs alone
-                    queue.pop(0)
-                    try:
-                        futs[self.executor.submit(solve_chunk, doc, c)] = c
-                    except BrokenProcessPool:  # a worker died between two tasks
-                        lost.append(c)
-                        broken = True
-                if not futs:
-                    if lost:
-                        if not self._own:  # not ours to replace: its tasks fail
-                            for c in lost:
-                                yield c, BrokenProcessPool(
-                                    "a worker process of the given executor died")
-                            lost, broken = [], False
+                progress, steal = True, False
+                while queue and (progress or not steal):
+                    steal = steal or not progress  # nothing left to take of its own
+                    progress = False
+                    for s in sorted(range(n), key=lambda s: load[s]):
+                        if full(s):
                             continue
-                        self._renew(doc)  # a broken pool takes no more tasks
-                        retry = []
-                        for c in lost:
-                            for t in c:
-                                losses[t.index] = losses.get(t.index, 0) + 1
-                                if losses[t.index] > self.retries:
-                                    yield [t], _LostWorker(
-                                        f"the worker process solving this point died "
-                                        f"{losses[t.index]} times (killed, out of memory or "
-                                        "a crash in native code); the point is tried again "
-                                        "when the sweep is run again")
-                                else:
-                                    retry.append([t])  # alone: a point that kills its
-                                    # worker takes fewer others with it
-                        queue[:0] = retry
-                        lost, broken = [], False
+                        k = self._pick(queue, s, load, losses, full, steal)
+                        if k is None:
+                            continue
+                        c = queue.pop(k)
+                        try:
+                            futs[self.executors[s].submit(solve_chunk, doc, c)] = (s, c)
+                        except BrokenProcessPool:  # its process died between two tasks
+                            lost[s].append(c)
+                            broken[s] = True
+                            continue
+                        load[s] += 1
+                        solo[s] = self._solo(c, losses)
+                        progress = True
+                        if not queue:
+                            break
+                for s in range(n):
+                    if not (broken[s] and load[s] == 0):
                         continue
-                    if not queue and not len(feed):
+                    # every task in flight in the dead worker is collected: replace it
+                    chunks, lost[s], broken[s], solo[s] = lost[s], [], False, False
+                    if not self._own:  # not ours to replace: its tasks fail
+                        for c in chunks:
+                            yield c, BrokenProcessPool("a worker process of the given "
+                                                       "executor died")
+                        continue
+                    self._renew(s, doc)
+                    retry = []
+                    for c in chunks:
+                        for t in c:
+                            losses[t.index] = losses.get(t.index, 0) + 1
+                            if losses[t.index] > self.retries:
+                                yield [t], _LostWorker(
+                                    f"the worker process solving this point died "
+                                    f"{losses[t.index]} times (killed, out of memory or a "
+                                    "crash in native code); the point is tried again when "
+                                    "the sweep is run again")
+                            else:
+                                retry.append([t])  # alone: a point that kills its worker
+                                # takes fewer others with it
+                    queue[:0] = retry
+                if not futs:
+                    if not queue and not len(feed) and not any(lost):
                         return
                     continue
                 done, _ = cf.wait(list(futs), return_when=cf.FIRST_COMPLETED)
                 for f in done:
-                    c = futs.pop(f)
+                    s, c = futs.pop(f)
+                    load[s] -= 1
+                    if load[s] == 0:
+                        solo[s] = False
                     try:
                         res = f.result()
                     except BrokenProcessPool:
-                        lost.append(c)
-                        broken = True
+                        lost[s].append(c)
+                        broken[s] = True
                         continue
                     except Exception as exc:  # noqa: BLE001 - recorded on the chunk's points
                         res = exc
+                    else:
+                        for t in c:
+                            self.owner[t.index] = s
                     yield c, res
         finally:
             for f in futs:
                 f.cancel()
 
-    def _kill(self) -> None:
-        """End the pool now: running tasks are abandoned (an interrupt, a broken pool)."""
-        procs = list((getattr(self.executor, "_processes", None) or {}).values())
-        self.executor.shutdown(wait=False, cancel_futures=True)
+    @staticmethod
+    def _kill(executor) -> None:
+        """End a pool now: running tasks are abandoned (an interrupt, a broken pool)."""
+        procs = list((getattr(executor, "_processes", None) or {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
         for pr in procs:
             with contextlib.suppress(Exception):
                 pr.kill()
@@ -1177,10 +1237,11 @@ class _PoolBackend:
     def close(self, abandon: bool = False) -> None:
         if not self._own:
             return
-        if abandon:
-            self._kill()
-        else:
-            self.executor.shutdown(wait=True, cancel_futures=True)
+        for ex in self.executors:
+            if abandon:
+                self._kill(ex)
+            else:
+                ex.shutdown(wait=True, cancel_futures=True)
 
 
 class _LostWorker(RuntimeError):
