@@ -4,23 +4,26 @@ The damped dominant gait over ``gamma x B1`` (``B2 = B1``) around the preset:
 the band where the period-one gait exists runs diagonally through the map
 (``gamma`` and damping trade off), so the map holds converged points, borders
 where the event sequence stops being admissible and points no region reaches.
-The same sweep runs, in the same process and on the same grid,
+The same sweep runs, in the same process and on the same grid, each from cold
+solvers (the per-process solver cache is emptied before each run, as in a fresh
+command; the imports are not timed),
 
 * serially in this process (``backend='serial'``),
 * on a local process pool of ``--workers`` processes (its start-up included),
 * on a Dask ``LocalCluster`` with ``--workers`` worker processes on loopback
-  (the cluster's start-up timed separately, the sweep on a running cluster),
+  (if ``distributed`` is installed; the cluster's start-up timed separately, the
+  sweep on a running cluster),
 
-and the three results are compared (they must be identical). The reference is
-one warm solve: the gait BVP at a grid point solved with a built solver from the
-decision vector of the neighbouring grid point, with the same admissibility
-check a sweep point gets (median of repeats), and the same plus its
-multipliers and orbit measures (what every converged sweep point also costs).
+and the results are compared (they must be identical, bit for bit). The
+reference is one warm solve: the gait BVP at a grid point solved with a built
+solver from the decision vector of the neighbouring grid point, with the same
+admissibility check a sweep point gets (median of repeats), and the same plus
+its multipliers and orbit measures (what every converged sweep point also costs).
 
-Prints times, speed-ups over serial and the per-point cost against the warm
-solve; the issue's targets (>= 1.7x on 2 cores, per-point cost within 2x of a
-warm solve) are reported, not asserted. Timings depend on what else the machine
-is running (the load average is printed).
+Prints times, speed-ups over serial, the issue's table row (>= 1.7x serial on 2
+workers, results unchanged: met / not met) and the per-point cost against the
+warm solve; targets are reported, not asserted. Timings depend on what else the
+machine is running: the load average is printed before and after every run.
 
 Run: ``python benchmarks/bench_sweep.py [--n 20] [--workers 2]``.
 """
@@ -36,6 +39,7 @@ import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model
 
 from edubot_opt.continuation import orbit_measures
+from edubot_opt.study import sweep as sweep_mod
 from edubot_opt.study.sweep import (
     GaitSpec,
     GridAxis,
@@ -98,6 +102,21 @@ def same(a, b) -> bool:
     return True
 
 
+def load() -> str:
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def timed(what: str, run):
+    """``run()`` from cold solvers, timed; prints the load average before and after."""
+    sweep_mod._WORKERS.clear()  # as a fresh command: every solver is built again
+    before = load()
+    t0 = time.perf_counter()
+    res = run()
+    t = time.perf_counter() - t0
+    print(f"  {what:<18} {t:7.2f} s   (load average before {before}; after {load()})")
+    return res, t
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="grid points per parameter")
@@ -106,7 +125,7 @@ def main(argv=None) -> int:
     n, nw = args.n, args.workers
     print(f"map: dominant gait, gamma in [{GAMMA[0]}, {GAMMA[1]}] x B1 in [{B1[0]}, {B1[1]}] "
           f"(B2 = B1), {n} x {n} = {n * n} points; {os.cpu_count()} cores, load average "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+          f"{load()}")
 
     t_warm, t_warm_full = warm_solve(n)
     print(f"warm solve (one grid step, admissibility checked): {1e3 * t_warm:.1f} ms; with "
@@ -114,34 +133,36 @@ def main(argv=None) -> int:
 
     ties = [Tie("B2", "B1")]
     prob = problem()
-    t0 = time.perf_counter()
-    serial = run_sweep(prob, grid(n), ties, SweepOptions(backend="serial"))
-    t_serial = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    pool = run_sweep(prob, grid(n), ties, SweepOptions(backend="processes", workers=nw))
-    t_pool = time.perf_counter() - t0
-
-    from distributed import LocalCluster
-
-    t0 = time.perf_counter()
-    with LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
-        t_cluster = time.perf_counter() - t0
+    print("sweeps (wall time, solver builds included):")
+    serial, t_serial = timed("serial", lambda: run_sweep(prob, grid(n), ties,
+                                                         SweepOptions(backend="serial")))
+    pool, t_pool = timed(f"process pool x{nw}", lambda: run_sweep(
+        prob, grid(n), ties, SweepOptions(backend="processes", workers=nw)))
+    runs = {"pool": (pool, t_pool)}
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        print("  dask: not installed (pip install 'dask[distributed]'), not measured")
+    else:
         t0 = time.perf_counter()
-        dask = run_sweep(prob, grid(n), ties, SweepOptions(scheduler=cluster.scheduler_address))
-        t_dask = time.perf_counter() - t0
+        with LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
+                          host="127.0.0.1", dashboard_address=None) as cluster:
+            t_cluster = time.perf_counter() - t0
+            runs["dask"] = timed(f"dask cluster x{nw}", lambda: run_sweep(
+                prob, grid(n), ties, SweepOptions(scheduler=cluster.scheduler_address)))
+        print(f"  (dask cluster start-up {t_cluster:.2f} s, not included)")
 
     c = serial.counts()
     print(f"result: {c['converged']} converged ({serial.to_dict()['stable']} stable), "
-          f"{c['inadmissible']} inadmissible, {c['no_gait']} no gait, {c['failed']} failed; "
-          f"{serial.computed} points solved, {serial.solves} BVP solves")
-    print(f"identical results: pool {'yes' if same(serial.dataset, pool.dataset) else 'NO'}, "
-          f"dask {'yes' if same(serial.dataset, dask.dataset) else 'NO'}")
-    print(f"serial           {t_serial:7.2f} s")
-    print(f"process pool x{nw}  {t_pool:7.2f} s  speed-up {t_serial / t_pool:.2f}x "
-          f"(process start-up included)")
-    print(f"dask cluster x{nw}  {t_dask:7.2f} s  speed-up {t_serial / t_dask:.2f}x "
-          f"(cluster start-up {t_cluster:.2f} s not included)")
+          f"{c['inadmissible']} inadmissible, {c['no_gait']} no gait, {c['failed']} failed, "
+          f"{c['not_reached']} not reached; {serial.computed} points solved, "
+          f"{serial.solves} BVP solves")
+    identical = {k: same(serial.dataset, r.dataset) for k, (r, _) in runs.items()}
+    print("identical results: " + ", ".join(f"{k} {'yes' if v else 'NO'}"
+                                            for k, v in identical.items()))
+    for k, (_, t) in runs.items():
+        print(f"  {k:<5} speed-up {t_serial / t:.2f}x over serial"
+              + (" (process start-up included)" if k == "pool" else ""))
 
     ds = serial.dataset
     st = ds["status"].values.ravel()
@@ -159,15 +180,21 @@ def main(argv=None) -> int:
         print(f"per point without a gait (median worker time, {int(np.sum(other))} points): "
               f"{1e3 * float(np.median(times[other])):.1f} ms (warm start, sub-steps and "
               "re-posed event words tried)")
-    sp = min(t_serial / t_pool, t_serial / t_dask)
-    print("targets:")
-    print(f"  >= {TARGET_SPEEDUP}x on {nw} workers: {'met' if sp >= TARGET_SPEEDUP else 'NOT met'}"
-          f" (pool {t_serial / t_pool:.2f}x, dask {t_serial / t_dask:.2f}x)")
+    speedups = {k: t_serial / t for k, (_, t) in runs.items()}
+    met = min(speedups.values()) >= TARGET_SPEEDUP and all(identical.values())
+    now = ", ".join(f"{k} {v:.2f}x" for k, v in speedups.items())
+    verdict = "identical" if all(identical.values()) else "DIFFER"
+    print("issue 14 row:")
+    print(f"| {n} x {n} sweep on {nw} workers (`bench_sweep.py`) | {now} serial "
+          f"({t_serial:.1f} s serial), results {verdict}"
+          f" | >= {TARGET_SPEEDUP}x serial on {nw} workers, results unchanged | "
+          f"{'met' if met else 'not met'} (load average {load()}) |")
+    print("other targets:")
     print(f"  per converged point within {TARGET_PER_POINT:g}x a warm solve: "
-          f"{'met' if per_conv <= TARGET_PER_POINT * t_warm else 'NOT met'} "
+          f"{'met' if per_conv <= TARGET_PER_POINT * t_warm else 'not met'} "
           f"({per_conv / t_warm:.2f}x)")
     print(f"  per solved point within {TARGET_PER_POINT:g}x a warm solve: "
-          f"{'met' if per_point <= TARGET_PER_POINT * t_warm else 'NOT met'} "
+          f"{'met' if per_point <= TARGET_PER_POINT * t_warm else 'not met'} "
           f"({per_point / t_warm:.2f}x)")
     return 0
 
