@@ -4,9 +4,9 @@ The damped dominant gait over ``gamma x B1`` (``B2 = B1``) around the preset:
 the band where the period-one gait exists runs diagonally through the map
 (``gamma`` and damping trade off), so the map holds converged points, borders
 where the event sequence stops being admissible and points no region reaches.
-The same sweep runs, in the same process and on the same grid, each from cold
-solvers (the per-process solver cache is emptied before each run, as in a fresh
-command; the imports are not timed),
+The same sweep runs on the same grid, each in a fresh Python process as a
+command would (imports and the problem set up before the clock starts; the
+model functions and solvers built inside the timed run, as every sweep must),
 
 * serially in this process (``backend='serial'``),
 * on a local process pool of ``--workers`` processes (its start-up included),
@@ -14,7 +14,8 @@ command; the imports are not timed),
   (if ``distributed`` is installed; the cluster's start-up timed separately, the
   sweep on a running cluster),
 
-and the results are compared (they must be identical, bit for bit). The
+and the results, saved by each run, are compared (they must be identical, bit
+for bit). The
 reference is one warm solve: the gait BVP at a grid point solved with a built
 solver from the decision vector of the neighbouring grid point, with the same
 admissibility check a sweep point gets (median of repeats), and the same plus
@@ -31,15 +32,19 @@ Run: ``python benchmarks/bench_sweep.py [--n 20] [--workers 2]``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model
 
 from edubot_opt.continuation import orbit_measures
-from edubot_opt.study import sweep as sweep_mod
 from edubot_opt.study.sweep import (
     GaitSpec,
     GridAxis,
@@ -47,6 +52,7 @@ from edubot_opt.study.sweep import (
     SweepOptions,
     SweepProblem,
     Tie,
+    load_sweep,
     run_sweep,
 )
 
@@ -106,23 +112,47 @@ def load() -> str:
     return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def timed(what: str, run):
-    """``run()`` from cold solvers, timed; prints the load average before and after."""
-    sweep_mod._WORKERS.clear()  # as a fresh command: every solver is built again
-    before = load()
+def child(mode: str, n: int, workers: int, out: str, scheduler: str | None) -> None:
+    """One timed sweep in this (fresh) process; prints its wall time as JSON."""
+    if mode == "serial":
+        opt = SweepOptions(backend="serial")
+    elif mode == "pool":
+        opt = SweepOptions(backend="processes", workers=workers)
+    else:
+        opt = SweepOptions(scheduler=scheduler)
+    prob, axes = problem(), grid(n)
     t0 = time.perf_counter()
-    res = run()
+    res = run_sweep(prob, axes, [Tie("B2", "B1")], opt, out=out)
     t = time.perf_counter() - t0
-    print(f"  {what:<18} {t:7.2f} s   (load average before {before}; after {load()})")
-    return res, t
+    print(json.dumps({"time": t, "computed": res.computed, "solves": res.solves}))
+
+
+def timed(what: str, mode: str, n: int, workers: int, out: Path, scheduler=None):
+    """Sweep ``mode`` in a fresh process: its result and wall time (load printed around)."""
+    before = load()
+    cmd = [sys.executable, __file__, "--child", mode, "--n", str(n), "--workers",
+           str(workers), "--out", str(out)] + (["--scheduler", scheduler] if scheduler else [])
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600, check=False)
+    if proc.returncode:
+        raise SystemExit(f"{what} failed:\n{proc.stderr}")
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    print(f"  {what:<18} {info['time']:7.2f} s   (load average before {before}; after "
+          f"{load()})")
+    return load_sweep(out), info
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="grid points per parameter")
     ap.add_argument("--workers", type=int, default=2, help="pool / Dask worker processes")
+    ap.add_argument("--child", choices=("serial", "pool", "dask"), help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("--scheduler", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     n, nw = args.n, args.workers
+    if args.child:
+        child(args.child, n, nw, args.out, args.scheduler)
+        return 0
     print(f"map: dominant gait, gamma in [{GAMMA[0]}, {GAMMA[1]}] x B1 in [{B1[0]}, {B1[1]}] "
           f"(B2 = B1), {n} x {n} = {n * n} points; {os.cpu_count()} cores, load average "
           f"{load()}")
@@ -131,14 +161,11 @@ def main(argv=None) -> int:
     print(f"warm solve (one grid step, admissibility checked): {1e3 * t_warm:.1f} ms; with "
           f"multipliers and orbit measures: {1e3 * t_warm_full:.1f} ms")
 
-    ties = [Tie("B2", "B1")]
-    prob = problem()
-    print("sweeps (wall time, solver builds included):")
-    serial, t_serial = timed("serial", lambda: run_sweep(prob, grid(n), ties,
-                                                         SweepOptions(backend="serial")))
-    pool, t_pool = timed(f"process pool x{nw}", lambda: run_sweep(
-        prob, grid(n), ties, SweepOptions(backend="processes", workers=nw)))
-    runs = {"pool": (pool, t_pool)}
+    tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
+    print("sweeps (each in a fresh process, wall time of run_sweep):")
+    serial, info = timed("serial", "serial", n, nw, tmp / "serial.nc")
+    t_serial = info["time"]
+    runs = {"pool": timed(f"process pool x{nw}", "pool", n, nw, tmp / "pool.nc")}
     try:
         from distributed import LocalCluster
     except ImportError:
@@ -148,27 +175,28 @@ def main(argv=None) -> int:
         with LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
                           host="127.0.0.1", dashboard_address=None) as cluster:
             t_cluster = time.perf_counter() - t0
-            runs["dask"] = timed(f"dask cluster x{nw}", lambda: run_sweep(
-                prob, grid(n), ties, SweepOptions(scheduler=cluster.scheduler_address)))
+            runs["dask"] = timed(f"dask cluster x{nw}", "dask", n, nw, tmp / "dask.nc",
+                                 cluster.scheduler_address)
         print(f"  (dask cluster start-up {t_cluster:.2f} s, not included)")
+    runs = {k: (ds, i["time"]) for k, (ds, i) in runs.items()}
 
-    c = serial.counts()
-    print(f"result: {c['converged']} converged ({serial.to_dict()['stable']} stable), "
+    st = serial["status"].values.ravel()
+    c = {s.label: int(np.sum(st == int(s))) for s in Status}
+    stable = int(np.sum(serial["stable"].values.ravel() & (st == int(Status.CONVERGED))))
+    print(f"result: {c['converged']} converged ({stable} stable), "
           f"{c['inadmissible']} inadmissible, {c['no_gait']} no gait, {c['failed']} failed, "
-          f"{c['not_reached']} not reached; {serial.computed} points solved, "
-          f"{serial.solves} BVP solves")
-    identical = {k: same(serial.dataset, r.dataset) for k, (r, _) in runs.items()}
+          f"{c['not_reached']} not reached; {info['computed']} points solved, "
+          f"{info['solves']} BVP solves")
+    identical = {k: same(serial, r) for k, (r, _) in runs.items()}
     print("identical results: " + ", ".join(f"{k} {'yes' if v else 'NO'}"
                                             for k, v in identical.items()))
     for k, (_, t) in runs.items():
         print(f"  {k:<5} speed-up {t_serial / t:.2f}x over serial"
               + (" (process start-up included)" if k == "pool" else ""))
 
-    ds = serial.dataset
-    st = ds["status"].values.ravel()
-    times = ds["solve_time"].values.ravel()
+    times = serial["solve_time"].values.ravel()
     conv = st == int(Status.CONVERGED)
-    per_point = t_serial / max(serial.computed, 1)
+    per_point = t_serial / max(info["computed"], 1)
     per_conv = float(np.median(times[conv]))
     print(f"per point (serial wall time / points solved): {1e3 * per_point:.1f} ms = "
           f"{per_point / t_warm:.2f}x a warm solve ({per_point / t_warm_full:.2f}x with "

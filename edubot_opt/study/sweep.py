@@ -43,12 +43,20 @@ given the point (a lost task is first solved again in a fresh pool), is
 or failed, and a later run with the same file tries failed and unreached
 points again.
 
-All points of a front are independent, so a front is dispatched in parallel:
-in-process (``serial``), to a local process pool (``processes``, the default,
-one process per core) or to a Dask distributed cluster (``dask``,
+The points are dispatched as data flows, not front by front: a point goes to a
+worker the moment its front and seeds are final, i.e. when no neighbour still
+being solved, or still open, can converge in an earlier front (a bound on that
+front is the shortest path from a converged or running point through open
+points). No worker waits for the slowest point of a front (a border point
+trying sub-steps and re-posed words can take a hundred times a converged
+one), yet every point gets the seeds the front-by-front order gives it. The
+workers are in-process (``serial``), a local pool (``processes``, the default,
+one process per core) or a Dask distributed cluster (``dask``,
 ``dask.distributed.Client(address)``). Tasks carry only parameter vectors and
 seeds (decision vectors, event words, shooting nodes); a worker rebuilds the
-model from its description once and caches one solver per event word and mesh.
+model from its description once and caches one solver per event word and mesh,
+and the local pool sends a point to the worker that solved its seed (where the
+solvers of that word and of the words re-posed near it are already built).
 
 Output
 ------
