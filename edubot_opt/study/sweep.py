@@ -550,8 +550,9 @@ class SweepOptions:
         Save the output file at the end of a front at most this often
         (0: after every front); it is always saved at the end and on an interrupt.
     chunks_per_worker
-        A front is split into about this many tasks per worker (load balance
-        against per-task overhead).
+        The points made ready at once (a front from scratch, or the points one
+        result releases) are split into at most about this many tasks per worker
+        (load balance against per-task overhead).
     max_points
         Solve at most this many points in this call, then stop (0: no limit);
         a later call with the same file carries on.
@@ -2252,20 +2253,21 @@ class _Sweep:
         restart lattice where restarts are still to come; the others will be
         ``not_reached``, never solved.
         """
+        from scipy import ndimage
+
         store, nbrs = self.store, self.nbrs
         pending = store.status == Status.PENDING
         run = np.zeros(store.n, bool)
         run[list(running or ())] = True
         opened = self.open_points() & ~run
-        reach = (store.status == Status.CONVERGED) | run
+        source = (store.status == Status.CONVERGED) | run
         has = nbrs >= 0
-        nb = np.where(has, nbrs, 0)
-        while True:
-            new = reach | (opened & np.any(has & reach[nb], axis=1))
-            if np.array_equal(new, reach):
-                break
-            reach = new
-        out = reach & pending
+        # the open regions (connected along the axes) that touch a converged or running point
+        labels, _ = ndimage.label(opened.reshape(store.shape),
+                                  ndimage.generate_binary_structure(len(store.shape), 1))
+        labels = labels.ravel()
+        touch = opened & np.any(has & source[np.where(has, nbrs, 0)], axis=1)
+        out = np.isin(labels, np.unique(labels[touch])) & opened & pending
         opt = self.opt
         if store.front is not None and store.front.get("kind") == "scratch":
             out[[i for i in store.front["points"] if pending[i]]] = True
