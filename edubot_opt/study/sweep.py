@@ -978,6 +978,17 @@ def solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
     return out
 
 
+def _solve_chunk_where(doc: dict, tasks: Sequence[_Task]) -> tuple[str | None, list]:
+    """:func:`solve_chunk` on a Dask worker, with the worker's address (for affinity)."""
+    try:
+        from distributed import get_worker
+
+        where = get_worker().address
+    except (ImportError, ValueError):  # pragma: no cover - not on a Dask worker
+        where = None
+    return where, solve_chunk(doc, tasks)
+
+
 # ================================================================= backends
 class _Feed:
     """The chunks of tasks a backend is to solve, added to while it runs (dataflow).
@@ -1052,6 +1063,51 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="edubot-sweep-parent-watch").start()
 
 
+def _assign(queue: list, slots: Sequence, load: Mapping, full: Callable[[object], bool],
+            preferred: Callable[[list], object],
+            allowed: Callable[[list, object], bool] = lambda c, s: True
+            ) -> Iterator[tuple[object, list]]:
+    """``(worker, chunk)`` to submit now, taken from ``queue`` (the caller updates ``load``).
+
+    A worker with room takes its own chunk first (seeded by a point it solved: it
+    holds that seed's solvers), or one no worker holds, or one whose worker is
+    full; only when no worker can take anything more that way does an idle
+    worker take the first chunk left (it may build a solver again, but it does
+    not stand idle).
+    """
+    progress, steal = True, False
+    while queue and (progress or not steal):
+        steal = steal or not progress  # nothing left to take of its own
+        progress = False
+        for s in sorted(slots, key=lambda s: load[s]):
+            if full(s):
+                continue
+            k = None
+            for j, c in enumerate(queue):
+                if not allowed(c, s):
+                    continue
+                pref = preferred(c)
+                if pref == s or pref is None or pref not in slots or full(pref):
+                    k = j
+                    break
+            if k is None and steal and not load[s]:
+                k = next((j for j, c in enumerate(queue) if allowed(c, s)), None)
+            if k is None:
+                continue
+            yield s, queue.pop(k)
+            progress = True
+            if not queue:
+                return
+
+
+def _preferred_worker(owner: Mapping[int, object], chunk) -> object:
+    """The worker that solved the chunk's first seed, if known."""
+    seeds = chunk[0].seeds
+    if seeds and seeds[0].kind == "neighbour":
+        return owner.get(seeds[0].index)
+    return None
+
+
 class _PoolBackend:
     """Local worker processes; a worker lost with its process is replaced, its tasks retried.
 
@@ -1110,28 +1166,6 @@ class _PoolBackend:
         """A chunk with a task on its last try runs alone (its loss is then its own)."""
         return any(0 < losses.get(t.index, 0) >= self.retries for t in chunk)
 
-    def _preferred(self, chunk) -> int | None:
-        """The worker that solved the chunk's first seed (it holds that seed's solvers)."""
-        seeds = chunk[0].seeds
-        if seeds and seeds[0].kind == "neighbour":
-            return self.owner.get(seeds[0].index)
-        return None
-
-    def _pick(self, queue, slot: int, load, losses, full, steal: bool) -> int | None:
-        """Index in ``queue`` of the chunk worker ``slot`` (with room) takes next, if any.
-
-        Its own (seeded by a point it solved) first, or one no worker holds the
-        solvers of, or one whose worker is full; with ``steal`` (the worker is
-        idle and nobody else took the rest), the first waiting.
-        """
-        for k, c in enumerate(queue):
-            if load[slot] and self._solo(c, losses):
-                continue  # a chunk on its last try goes to an idle worker only
-            pref = self._preferred(c)
-            if pref == slot or pref is None or full(pref):
-                return k
-        return 0 if steal and queue and not load[slot] else None
-
     def run(self, doc, feed: _Feed):
         """Solve the feed's chunks as they come; a chunk lost with a worker is retried.
 
@@ -1158,28 +1192,18 @@ class _PoolBackend:
         try:
             while True:
                 queue.extend(feed.take())
-                progress, steal = True, False
-                while queue and (progress or not steal):
-                    steal = steal or not progress  # nothing left to take of its own
-                    progress = False
-                    for s in sorted(range(n), key=lambda s: load[s]):
-                        if full(s):
-                            continue
-                        k = self._pick(queue, s, load, losses, full, steal)
-                        if k is None:
-                            continue
-                        c = queue.pop(k)
-                        try:
-                            futs[self.executors[s].submit(solve_chunk, doc, c)] = (s, c)
-                        except BrokenProcessPool:  # its process died between two tasks
-                            lost[s].append(c)
-                            broken[s] = True
-                            continue
-                        load[s] += 1
-                        solo[s] = self._solo(c, losses)
-                        progress = True
-                        if not queue:
-                            break
+                for s, c in _assign(queue, range(n), load, full,
+                                    lambda c: _preferred_worker(self.owner, c),
+                                    # a chunk on its last try goes to an idle worker only
+                                    lambda c, s: not (load[s] and self._solo(c, losses))):
+                    try:
+                        futs[self.executors[s].submit(solve_chunk, doc, c)] = (s, c)
+                    except BrokenProcessPool:  # its process died between two tasks
+                        lost[s].append(c)
+                        broken[s] = True
+                        continue
+                    load[s] += 1
+                    solo[s] = self._solo(c, losses)
                 for s in range(n):
                     if not (broken[s] and load[s] == 0):
                         continue
@@ -1339,33 +1363,64 @@ class _DaskBackend:
                                   client.scheduler_info().get("workers", {}).values()))
         self._token = os.urandom(4).hex()
         self._n = 0
+        self.owner: dict[int, str] = {}  #: grid point -> address of the worker that solved it
 
     def run(self, doc, feed: _Feed):
+        """Submit the feed's chunks to workers with a free thread, each to the worker
+        that solved its seed if that one is free (Dask reschedules the tasks of a
+        lost worker itself)."""
         from distributed import as_completed
 
         futs: dict = {}
+        queue: list[list[_Task]] = []
+        load: dict = {}
+        threads: dict = {}
         ac = as_completed(loop=self.client.loop)
 
+        def full(w) -> bool:
+            return load.get(w, 0) >= threads.get(w, 0)
+
         def submit() -> None:
-            for c in feed.take():
+            queue.extend(feed.take())
+            if not queue:
+                return
+            info = self.client.scheduler_info().get("workers", {})
+            threads.clear()
+            threads.update({w: int(v.get("nthreads", 1)) for w, v in info.items()})
+            for w in threads:
+                load.setdefault(w, 0)
+            if threads:
+                todo = _assign(queue, list(threads), load, full,
+                               lambda c: _preferred_worker(self.owner, c))
+            else:  # no worker has joined yet: Dask places the tasks when one does
+                todo = iter([(None, c) for c in queue])
+                queue.clear()
+            for w, c in todo:  # lazily: each submission counts in the next choice
                 self._n += 1
-                f = self.client.submit(solve_chunk, doc, c, pure=False,
-                                       key=f"edubot-sweep-{self._token}-{self._n}")
-                futs[f.key] = (f, c)
+                f = self.client.submit(_solve_chunk_where, doc, c, pure=False,
+                                       key=f"edubot-sweep-{self._token}-{self._n}",
+                                       workers=None if w is None else [w],
+                                       allow_other_workers=True)
+                futs[f.key] = (f, c, w)
+                load[w] = load.get(w, 0) + 1
                 ac.add(f)
 
         submit()
         try:
             for f in ac:
-                c = futs.pop(f.key)[1]
+                _, c, w = futs.pop(f.key)
+                load[w] -= 1
                 try:
-                    res = f.result()
+                    where, res = f.result()
                 except Exception as exc:  # noqa: BLE001 - e.g. a killed worker
                     res = exc
+                else:
+                    for t in c:
+                        self.owner[t.index] = where
                 yield c, res
                 submit()  # what the finished chunk made ready
         finally:
-            for f, _ in futs.values():
+            for f, _, _ in futs.values():
                 f.cancel()
 
     def close(self, abandon: bool = False) -> None:
