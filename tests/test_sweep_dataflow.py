@@ -1,7 +1,7 @@
 """Dataflow sweeps: a point is solved as soon as its seeds are final, with the same results.
 
-* the rimless-wheel map is bit-identical serially, on a pool of 2 workers and on a
-  pool of 3 workers with one task per worker and front, and its fronts and seeds
+* the rimless-wheel map is bit-identical serially, on a pool of 2 workers, on a
+  pool of 3 workers with one task per batch and worker, and on Dask; its fronts and seeds
   are those of the front-by-front order, checked on the map itself: every point
   seeded by a neighbour is one front after the earliest of its converged
   neighbours, and its seed is a converged neighbour of the front before;
@@ -80,6 +80,16 @@ def test_dataflow_map_is_the_same_on_every_backend_and_worker_count(rw_serial):
         # bit for bit: the same solves from the same seeds in another process on this
         # machine (the same operations, not another code path)
         assert_same(res.dataset, ref)
+
+
+def test_dataflow_map_is_the_same_on_dask(rw_serial):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        res = run_sweep(rw_problem(), rw_grid(),
+                        options=SweepOptions(scheduler=cluster.scheduler_address))
+    assert res.backend == "dask" and res.complete
+    assert_same(res.dataset, rw_serial.dataset)  # bit for bit, as on the pool
 
 
 # ================================================================== a failed seed
