@@ -55,8 +55,9 @@ one process per core) or a Dask distributed cluster (``dask``,
 ``dask.distributed.Client(address)``). Tasks carry only parameter vectors and
 seeds (decision vectors, event words, shooting nodes); a worker rebuilds the
 model from its description once and caches one solver per event word and mesh,
-and the local pool sends a point to the worker that solved its seed (where the
-solvers of that word and of the words re-posed near it are already built).
+and a point goes to the worker that solved its seed when that worker is free
+(the solvers of the seed's word and of the words re-posed near it are built
+there: a solver takes longer to build than most points take to solve).
 
 Output
 ------
@@ -547,8 +548,8 @@ class SweepOptions:
         Admissibility check of every point: ``'full'`` (fine grid plus an
         independent adaptive simulation) or ``'fast'`` (fine grid only).
     checkpoint_seconds
-        Save the output file at the end of a front at most this often
-        (0: after every front); it is always saved at the end and on an interrupt.
+        Save the output file after a finished task at most this often (0: after
+        every task); it is always saved at the end and on an interrupt.
     chunks_per_worker
         The points made ready at once (a front from scratch, or the points one
         result releases) are split into at most about this many tasks per worker
