@@ -85,8 +85,9 @@ def add_parser(sub) -> None:
         "record, per point, its touchdown state, multipliers, spectral radius, stability,\n"
         "maximum roll, event sequence and a status (converged, inadmissible, no gait,\n"
         "failed, with the reason). The point nearest the preset is solved from scratch;\n"
-        "the rest are seeded from converged neighbours, front by front, so the map follows\n"
-        "the gait's connected regions (coarse from-scratch restarts find other regions).\n"
+        "the rest are seeded from converged neighbours, front by front (a point starts as\n"
+        "soon as its seeds are final, the same on any number of workers), so the map\n"
+        "follows the gait's connected regions (coarse from-scratch restarts find others).\n"
         "Points already in --out are skipped, so an interrupted sweep resumes. Runs on a\n"
         "local process pool (one process per core) or on a Dask cluster (--scheduler).\n"
         "Maximum roll (max |th| over the orbit) is in rad.",
@@ -129,8 +130,8 @@ def add_parser(sub) -> None:
                     help=f"run a grid of more than {LARGE_GRID} points (without it such a grid "
                     "prints its size and an estimate of the file size and exits 2)")
     sp.add_argument("--checkpoint", type=nonnegative_float, default=30.0, metavar="SECONDS",
-                    help="save --out at the end of a front at most this often (default 30; 0: "
-                    "after every front); always saved at the end and on Ctrl-C or SIGTERM")
+                    help="save --out after a finished point at most this often (default 30; "
+                    "0: after every point); always saved at the end and on Ctrl-C or SIGTERM")
     sp.add_argument("--connect-timeout", type=positive_float, default=30.0, metavar="SECONDS",
                     help="--scheduler: seconds to wait for the Dask scheduler (default 30)")
     be.add_argument("--scheduler", default=None, metavar="ADDRESS",
