@@ -24,7 +24,9 @@ its multipliers and orbit measures (what every converged sweep point also costs)
 Prints times, speed-ups over serial, the issue's table row (>= 1.7x serial on 2
 workers, results unchanged: met / not met) and the per-point cost against the
 warm solve; targets are reported, not asserted. Timings depend on what else the
-machine is running: the load average is printed before and after every run.
+machine is running: the load average is printed before and after every run,
+with the CPU time a run used (the sweep process and its pool workers; what the
+pool spends beyond the serial run is start-up and solvers built again per worker).
 
 Run: ``python benchmarks/bench_sweep.py [--n 20] [--workers 2]``.
 """
@@ -120,11 +122,18 @@ def child(mode: str, n: int, workers: int, out: str, scheduler: str | None) -> N
         opt = SweepOptions(backend="processes", workers=workers)
     else:
         opt = SweepOptions(scheduler=scheduler)
+    import resource
+
+    def cpu() -> float:
+        return sum(r.ru_utime + r.ru_stime for r in (
+            resource.getrusage(resource.RUSAGE_SELF),
+            resource.getrusage(resource.RUSAGE_CHILDREN)))
+
     prob, axes = problem(), grid(n)
-    t0 = time.perf_counter()
+    c0, t0 = cpu(), time.perf_counter()
     res = run_sweep(prob, axes, [Tie("B2", "B1")], opt, out=out)
-    t = time.perf_counter() - t0
-    print(json.dumps({"time": t, "computed": res.computed, "solves": res.solves}))
+    t, c = time.perf_counter() - t0, cpu() - c0
+    print(json.dumps({"time": t, "cpu": c, "computed": res.computed, "solves": res.solves}))
 
 
 def timed(what: str, mode: str, n: int, workers: int, out: Path, scheduler=None):
@@ -136,8 +145,10 @@ def timed(what: str, mode: str, n: int, workers: int, out: Path, scheduler=None)
     if proc.returncode:
         raise SystemExit(f"{what} failed:\n{proc.stderr}")
     info = json.loads(proc.stdout.strip().splitlines()[-1])
-    print(f"  {what:<18} {info['time']:7.2f} s   (load average before {before}; after "
-          f"{load()})")
+    # CPU of this process and of its pool workers (ended children); a Dask cluster's
+    # workers are not its children
+    print(f"  {what:<18} {info['time']:7.2f} s wall, {info['cpu']:6.1f} s CPU   (load average "
+          f"before {before}; after {load()})")
     return load_sweep(out), info
 
 
