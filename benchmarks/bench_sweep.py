@@ -152,6 +152,25 @@ def timed(what: str, mode: str, n: int, workers: int, out: Path, scheduler=None)
     return load_sweep(out), info
 
 
+SPIN = "import time\nt = time.perf_counter()\nx = 0\nfor i in range(10_000_000): x += i\n" \
+       "print(time.perf_counter() - t)"
+
+
+def parallelism(workers: int) -> float:
+    """What ``workers`` processes get now: their throughput over one process's.
+
+    The same CPU-bound loop alone, then in ``workers`` processes at once: on
+    ``workers`` idle cores this is ``workers``; on a loaded machine less (the
+    most any sweep on ``workers`` processes can gain over serial right now).
+    """
+    def spin(k: int) -> float:
+        procs = [subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.PIPE,
+                                  text=True) for _ in range(k)]
+        return max(float(p.communicate(timeout=120)[0]) for p in procs)
+
+    return workers * spin(1) / spin(workers)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="grid points per parameter")
@@ -172,6 +191,9 @@ def main(argv=None) -> int:
     print(f"warm solve (one grid step, admissibility checked): {1e3 * t_warm:.1f} ms; with "
           f"multipliers and orbit measures: {1e3 * t_warm_full:.1f} ms")
 
+    before = parallelism(nw)
+    print(f"{nw} processes get {before:.2f}x the throughput of one right now (the load of "
+          "other programs): the most a sweep could gain over serial")
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     print("sweeps (each in a fresh process, wall time of run_sweep):")
     serial, info = timed("serial", "serial", n, nw, tmp / "serial.nc")
@@ -219,6 +241,8 @@ def main(argv=None) -> int:
         print(f"per point without a gait (median worker time, {int(np.sum(other))} points): "
               f"{1e3 * float(np.median(times[other])):.1f} ms (warm start, sub-steps and "
               "re-posed event words tried)")
+    after = parallelism(nw)
+    print(f"{nw} processes get {after:.2f}x the throughput of one after the runs")
     speedups = {k: t_serial / t for k, (_, t) in runs.items()}
     met = min(speedups.values()) >= TARGET_SPEEDUP and all(identical.values())
     now = ", ".join(f"{k} {v:.2f}x" for k, v in speedups.items())
@@ -227,7 +251,8 @@ def main(argv=None) -> int:
     print(f"| {n} x {n} sweep on {nw} workers (`bench_sweep.py`) | {now} serial "
           f"({t_serial:.1f} s serial), results {verdict}"
           f" | >= {TARGET_SPEEDUP}x serial on {nw} workers, results unchanged | "
-          f"{'met' if met else 'not met'} (load average {load()}) |")
+          f"{'met' if met else 'not met'} (load average {load()}; {nw} processes got "
+          f"{before:.2f}x / {after:.2f}x one process's throughput before / after) |")
     print("other targets:")
     print(f"  per converged point within {TARGET_PER_POINT:g}x a warm solve: "
           f"{'met' if per_conv <= TARGET_PER_POINT * t_warm else 'not met'} "
