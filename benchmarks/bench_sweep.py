@@ -4,23 +4,29 @@ The damped dominant gait over ``gamma x B1`` (``B2 = B1``) around the preset:
 the band where the period-one gait exists runs diagonally through the map
 (``gamma`` and damping trade off), so the map holds converged points, borders
 where the event sequence stops being admissible and points no region reaches.
-The same sweep runs, in the same process and on the same grid,
+The same sweep runs on the same grid, each in a fresh Python process as a
+command would (imports and the problem set up before the clock starts; the
+model functions and solvers built inside the timed run, as every sweep must),
 
 * serially in this process (``backend='serial'``),
 * on a local process pool of ``--workers`` processes (its start-up included),
 * on a Dask ``LocalCluster`` with ``--workers`` worker processes on loopback
-  (the cluster's start-up timed separately, the sweep on a running cluster),
+  (if ``distributed`` is installed; the cluster's start-up timed separately, the
+  sweep on a running cluster),
 
-and the three results are compared (they must be identical). The reference is
-one warm solve: the gait BVP at a grid point solved with a built solver from the
-decision vector of the neighbouring grid point, with the same admissibility
-check a sweep point gets (median of repeats), and the same plus its
-multipliers and orbit measures (what every converged sweep point also costs).
+and the results, saved by each run, are compared (they must be identical, bit
+for bit). The
+reference is one warm solve: the gait BVP at a grid point solved with a built
+solver from the decision vector of the neighbouring grid point, with the same
+admissibility check a sweep point gets (median of repeats), and the same plus
+its multipliers and orbit measures (what every converged sweep point also costs).
 
-Prints times, speed-ups over serial and the per-point cost against the warm
-solve; the issue's targets (>= 1.7x on 2 cores, per-point cost within 2x of a
-warm solve) are reported, not asserted. Timings depend on what else the machine
-is running (the load average is printed).
+Prints times, speed-ups over serial, the issue's table row (>= 1.7x serial on 2
+workers, results unchanged: met / not met) and the per-point cost against the
+warm solve; targets are reported, not asserted. Timings depend on what else the
+machine is running: the load average is printed before and after every run,
+with the CPU time a run used (the sweep process and its pool workers; what the
+pool spends beyond the serial run is start-up and solvers built again per worker).
 
 Run: ``python benchmarks/bench_sweep.py [--n 20] [--workers 2]``.
 """
@@ -28,9 +34,14 @@ Run: ``python benchmarks/bench_sweep.py [--n 20] [--workers 2]``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from edubot_opt_problems.edubot import EDUBOT, edubot_gait, edubot_model
@@ -43,6 +54,7 @@ from edubot_opt.study.sweep import (
     SweepOptions,
     SweepProblem,
     Tie,
+    load_sweep,
     run_sweep,
 )
 
@@ -98,56 +110,126 @@ def same(a, b) -> bool:
     return True
 
 
+def load() -> str:
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def child(mode: str, n: int, workers: int, out: str, scheduler: str | None) -> None:
+    """One timed sweep in this (fresh) process; prints its wall time as JSON."""
+    if mode == "serial":
+        opt = SweepOptions(backend="serial")
+    elif mode == "pool":
+        opt = SweepOptions(backend="processes", workers=workers)
+    else:
+        opt = SweepOptions(scheduler=scheduler)
+    import resource
+
+    def cpu() -> float:
+        return sum(r.ru_utime + r.ru_stime for r in (
+            resource.getrusage(resource.RUSAGE_SELF),
+            resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+    prob, axes = problem(), grid(n)
+    c0, t0 = cpu(), time.perf_counter()
+    res = run_sweep(prob, axes, [Tie("B2", "B1")], opt, out=out)
+    t, c = time.perf_counter() - t0, cpu() - c0
+    print(json.dumps({"time": t, "cpu": c, "computed": res.computed, "solves": res.solves}))
+
+
+def timed(what: str, mode: str, n: int, workers: int, out: Path, scheduler=None):
+    """Sweep ``mode`` in a fresh process: its result and wall time (load printed around)."""
+    before = load()
+    cmd = [sys.executable, __file__, "--child", mode, "--n", str(n), "--workers",
+           str(workers), "--out", str(out)] + (["--scheduler", scheduler] if scheduler else [])
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600, check=False)
+    if proc.returncode:
+        raise SystemExit(f"{what} failed:\n{proc.stderr}")
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    # CPU of this process and of its pool workers (ended children); a Dask cluster's
+    # workers are not its children
+    print(f"  {what:<18} {info['time']:7.2f} s wall, {info['cpu']:6.1f} s CPU   (load average "
+          f"before {before}; after {load()})")
+    return load_sweep(out), info
+
+
+SPIN = "import time\nt = time.perf_counter()\nx = 0\nfor i in range(10_000_000): x += i\n" \
+       "print(time.perf_counter() - t)"
+
+
+def parallelism(workers: int) -> float:
+    """What ``workers`` processes get now: their throughput over one process's.
+
+    The same CPU-bound loop alone, then in ``workers`` processes at once: on
+    ``workers`` idle cores this is ``workers``; on a loaded machine less (the
+    most any sweep on ``workers`` processes can gain over serial right now).
+    """
+    def spin(k: int) -> float:
+        procs = [subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.PIPE,
+                                  text=True) for _ in range(k)]
+        return max(float(p.communicate(timeout=120)[0]) for p in procs)
+
+    return workers * spin(1) / spin(workers)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="grid points per parameter")
     ap.add_argument("--workers", type=int, default=2, help="pool / Dask worker processes")
+    ap.add_argument("--child", choices=("serial", "pool", "dask"), help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("--scheduler", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     n, nw = args.n, args.workers
+    if args.child:
+        child(args.child, n, nw, args.out, args.scheduler)
+        return 0
     print(f"map: dominant gait, gamma in [{GAMMA[0]}, {GAMMA[1]}] x B1 in [{B1[0]}, {B1[1]}] "
           f"(B2 = B1), {n} x {n} = {n * n} points; {os.cpu_count()} cores, load average "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+          f"{load()}")
 
     t_warm, t_warm_full = warm_solve(n)
     print(f"warm solve (one grid step, admissibility checked): {1e3 * t_warm:.1f} ms; with "
           f"multipliers and orbit measures: {1e3 * t_warm_full:.1f} ms")
 
-    ties = [Tie("B2", "B1")]
-    prob = problem()
-    t0 = time.perf_counter()
-    serial = run_sweep(prob, grid(n), ties, SweepOptions(backend="serial"))
-    t_serial = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    pool = run_sweep(prob, grid(n), ties, SweepOptions(backend="processes", workers=nw))
-    t_pool = time.perf_counter() - t0
-
-    from distributed import LocalCluster
-
-    t0 = time.perf_counter()
-    with LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
-        t_cluster = time.perf_counter() - t0
+    before = parallelism(nw)
+    print(f"{nw} processes get {before:.2f}x the throughput of one right now (the load of "
+          "other programs): the most a sweep could gain over serial")
+    tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
+    print("sweeps (each in a fresh process, wall time of run_sweep):")
+    serial, info = timed("serial", "serial", n, nw, tmp / "serial.nc")
+    t_serial = info["time"]
+    runs = {"pool": timed(f"process pool x{nw}", "pool", n, nw, tmp / "pool.nc")}
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        print("  dask: not installed (pip install 'dask[distributed]'), not measured")
+    else:
         t0 = time.perf_counter()
-        dask = run_sweep(prob, grid(n), ties, SweepOptions(scheduler=cluster.scheduler_address))
-        t_dask = time.perf_counter() - t0
+        with LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
+                          host="127.0.0.1", dashboard_address=None) as cluster:
+            t_cluster = time.perf_counter() - t0
+            runs["dask"] = timed(f"dask cluster x{nw}", "dask", n, nw, tmp / "dask.nc",
+                                 cluster.scheduler_address)
+        print(f"  (dask cluster start-up {t_cluster:.2f} s, not included)")
+    runs = {k: (ds, i["time"]) for k, (ds, i) in runs.items()}
 
-    c = serial.counts()
-    print(f"result: {c['converged']} converged ({serial.to_dict()['stable']} stable), "
-          f"{c['inadmissible']} inadmissible, {c['no_gait']} no gait, {c['failed']} failed; "
-          f"{serial.computed} points solved, {serial.solves} BVP solves")
-    print(f"identical results: pool {'yes' if same(serial.dataset, pool.dataset) else 'NO'}, "
-          f"dask {'yes' if same(serial.dataset, dask.dataset) else 'NO'}")
-    print(f"serial           {t_serial:7.2f} s")
-    print(f"process pool x{nw}  {t_pool:7.2f} s  speed-up {t_serial / t_pool:.2f}x "
-          f"(process start-up included)")
-    print(f"dask cluster x{nw}  {t_dask:7.2f} s  speed-up {t_serial / t_dask:.2f}x "
-          f"(cluster start-up {t_cluster:.2f} s not included)")
+    st = serial["status"].values.ravel()
+    c = {s.label: int(np.sum(st == int(s))) for s in Status}
+    stable = int(np.sum(serial["stable"].values.ravel() & (st == int(Status.CONVERGED))))
+    print(f"result: {c['converged']} converged ({stable} stable), "
+          f"{c['inadmissible']} inadmissible, {c['no_gait']} no gait, {c['failed']} failed, "
+          f"{c['not_reached']} not reached; {info['computed']} points solved, "
+          f"{info['solves']} BVP solves")
+    identical = {k: same(serial, r) for k, (r, _) in runs.items()}
+    print("identical results: " + ", ".join(f"{k} {'yes' if v else 'NO'}"
+                                            for k, v in identical.items()))
+    for k, (_, t) in runs.items():
+        print(f"  {k:<5} speed-up {t_serial / t:.2f}x over serial"
+              + (" (process start-up included)" if k == "pool" else ""))
 
-    ds = serial.dataset
-    st = ds["status"].values.ravel()
-    times = ds["solve_time"].values.ravel()
+    times = serial["solve_time"].values.ravel()
     conv = st == int(Status.CONVERGED)
-    per_point = t_serial / max(serial.computed, 1)
+    per_point = t_serial / max(info["computed"], 1)
     per_conv = float(np.median(times[conv]))
     print(f"per point (serial wall time / points solved): {1e3 * per_point:.1f} ms = "
           f"{per_point / t_warm:.2f}x a warm solve ({per_point / t_warm_full:.2f}x with "
@@ -159,15 +241,24 @@ def main(argv=None) -> int:
         print(f"per point without a gait (median worker time, {int(np.sum(other))} points): "
               f"{1e3 * float(np.median(times[other])):.1f} ms (warm start, sub-steps and "
               "re-posed event words tried)")
-    sp = min(t_serial / t_pool, t_serial / t_dask)
-    print("targets:")
-    print(f"  >= {TARGET_SPEEDUP}x on {nw} workers: {'met' if sp >= TARGET_SPEEDUP else 'NOT met'}"
-          f" (pool {t_serial / t_pool:.2f}x, dask {t_serial / t_dask:.2f}x)")
+    after = parallelism(nw)
+    print(f"{nw} processes get {after:.2f}x the throughput of one after the runs")
+    speedups = {k: t_serial / t for k, (_, t) in runs.items()}
+    met = min(speedups.values()) >= TARGET_SPEEDUP and all(identical.values())
+    now = ", ".join(f"{k} {v:.2f}x" for k, v in speedups.items())
+    verdict = "identical" if all(identical.values()) else "DIFFER"
+    print("issue 14 row:")
+    print(f"| {n} x {n} sweep on {nw} workers (`bench_sweep.py`) | {now} serial "
+          f"({t_serial:.1f} s serial), results {verdict}"
+          f" | >= {TARGET_SPEEDUP}x serial on {nw} workers, results unchanged | "
+          f"{'met' if met else 'not met'} (load average {load()}; {nw} processes got "
+          f"{before:.2f}x / {after:.2f}x one process's throughput before / after) |")
+    print("other targets:")
     print(f"  per converged point within {TARGET_PER_POINT:g}x a warm solve: "
-          f"{'met' if per_conv <= TARGET_PER_POINT * t_warm else 'NOT met'} "
+          f"{'met' if per_conv <= TARGET_PER_POINT * t_warm else 'not met'} "
           f"({per_conv / t_warm:.2f}x)")
     print(f"  per solved point within {TARGET_PER_POINT:g}x a warm solve: "
-          f"{'met' if per_point <= TARGET_PER_POINT * t_warm else 'NOT met'} "
+          f"{'met' if per_point <= TARGET_PER_POINT * t_warm else 'not met'} "
           f"({per_point / t_warm:.2f}x)")
     return 0
 
