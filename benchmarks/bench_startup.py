@@ -16,9 +16,11 @@ around ``subprocess.run``):
   eigenvalues of a central finite-difference Jacobian (step 1e-5): import, map,
   root, multipliers.
 
-Nothing is cached across processes (the toolkit keeps no disk cache: loading the
-serialised shooting flows measured slower than building them), so every run is a
-cold start; the first run is a warm-up of the file-system caches and is not counted.
+The one thing kept across processes is the compiled IPOPT kernel of the gait's NLP
+(:mod:`edubot_opt.core.kernels`, built in the background by the first run that needs
+it); every run is otherwise a cold start. The first run is a warm-up (file-system
+caches, and the kernel build it starts is awaited) and is not counted; run with
+``EDUBOT_OPT_CACHE=off`` to time the command without compiled kernels.
 
 Our command does more than the baseline (it verifies the orbit by an independent
 adaptive simulation and an admissibility check, computes the multipliers from exact
@@ -105,6 +107,16 @@ def main(argv=None) -> int:
 
     env = {**os.environ, "MPLBACKEND": "Agg"}
     timed(COMMAND, env)  # warm-up (file-system caches), not counted
+    # the warm-up may have started the background build of the gait's compiled kernel:
+    # wait for it (a kernel being built is a '.lock' file in the cache folder)
+    from edubot_opt.core import kernels
+
+    folder, t_wait = kernels.cache_dir(), time.perf_counter()
+    while folder is not None and any(folder.glob("*.lock")) and \
+            time.perf_counter() - t_wait < 300:
+        time.sleep(0.5)
+    print(f"kernel cache: {folder or 'off'} (waited {time.perf_counter() - t_wait:.1f} s "
+          f"for builds)")
     timed(BASELINE)
     ours, base = [], []
     for _ in range(args.runs):

@@ -607,9 +607,16 @@ class BatchReturnMap:
 _CFLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 
 
-def cache_dir() -> Path:
-    """Directory of compiled batch maps: ``$EDUBOT_OPT_CACHE`` or ``~/.cache/edubot_opt``."""
+def cache_dir() -> Path | None:
+    """Directory of compiled batch maps: ``$EDUBOT_OPT_CACHE`` or ``~/.cache/edubot_opt``.
+
+    ``None`` when ``EDUBOT_OPT_CACHE=off`` (as for the IPOPT kernels of
+    :mod:`edubot_opt.core.kernels`): a ``compile=True`` map is then built in a
+    temporary folder and not kept.
+    """
     env = os.environ.get("EDUBOT_OPT_CACHE")
+    if env and env.strip().lower() == "off":
+        return None
     if env:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
@@ -635,7 +642,9 @@ def _compile(f: ca.Function) -> tuple[ca.Function, Path, float]:
     key = hashlib.sha256(
         "\0".join([code, os.path.basename(cc), *_CFLAGS, ca.__version__]).encode()
     ).hexdigest()[:20]
-    d = cache_dir() / "batch"
+    root = cache_dir()
+    scratch = tempfile.TemporaryDirectory() if root is None else None
+    d = Path(scratch.name) if scratch is not None else root / "batch"
     lib = d / f"{f.name()}_{key}.so"
     elapsed = 0.0
     if not lib.exists():
@@ -651,4 +660,7 @@ def _compile(f: ca.Function) -> tuple[ca.Function, Path, float]:
                 raise OptionError(f"compiling the batch map failed ({cc}): {run.stderr[-2000:]}")
             os.replace(so_tmp, lib)  # atomic: concurrent builders do not see half a library
         elapsed = time.perf_counter() - t0
-    return ca.external(f.name(), str(lib)), lib, elapsed
+    loaded = ca.external(f.name(), str(lib))
+    if scratch is not None:  # loaded: the file is no longer needed
+        scratch.cleanup()
+    return loaded, lib, elapsed
