@@ -328,3 +328,26 @@ def test_edubot_compiled_equals_vm(cache):
     assert vm.success and comp.success
     assert np.max(np.abs(comp.w - vm.w)) <= agreement_bound(vm, comp)
     assert comp.iterations == vm.iterations
+
+
+def test_vm_only_runs_the_vm_bitwise_and_builds_nothing(built, cache):
+    """Inside ``vm_only()`` an 'auto' solver that loaded its kernel solves in the VM: the
+    same decision vector bit for bit as a 'vm' solver (same functions, same operations);
+    an 'auto' solver built inside starts no background build. Outside, it is compiled."""
+    vm = ball_solver("vm")
+    guess = ball_guess(vm)
+    p = vm.system.param_vector(P_BALL)
+    ref = vm.solve(p, guess)
+    auto = ball_solver("auto")
+    assert auto.solver.kernel == "compiled"
+    with kernels.vm_only():
+        assert auto.solver.kernel == "vm"
+        inside = auto.solve(p, guess)
+        other = GaitSolver(bouncing_ball_model(), SEQ, TranscriptionOptions(nodes_per_segment=3),
+                           options=SolveOptions(kernel="auto"))
+        assert other.solver.kernel == "vm" and not other.solver.pending
+    assert np.array_equal(inside.w, ref.w) and inside.iterations == ref.iterations
+    assert auto.solver.kernel == "compiled"
+    outside = auto.solve(p, guess)
+    assert np.max(np.abs(outside.w - ref.w)) <= agreement_bound(ref, outside)
+    assert kernels._running() == 0 and not files(cache, "lock")

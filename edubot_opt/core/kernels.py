@@ -65,7 +65,7 @@ from edubot_opt.core.validate import check_choice
 
 __all__ = [
     "KERNEL_MODES", "KernelError", "KernelStatus", "KernelSolver", "nlpsol", "cache_dir",
-    "compiler", "kernel_key", "status", "ENV_CACHE", "CFLAGS",
+    "compiler", "kernel_key", "status", "ENV_CACHE", "CFLAGS", "vm_only",
 ]
 
 #: ``mode`` of :func:`nlpsol`: compiled when cached (else built in the background),
@@ -416,10 +416,13 @@ class KernelSolver:
         self._job: ca.Function | None = None  # the NLP while a build may still come
         self._kind = "vm"
         self._proc: subprocess.Popen | None = None  # the build this solver started
+        self._nlp = nlp  # for a VM solver built on demand under vm_only()
+        self._vm: ca.Function | None = None
         self.key: str | None = None
         self.folder = None if mode == "vm" else cache_dir()
-        if mode == "vm" or (self.folder is None and mode == "auto"):
-            self._fn = ca.nlpsol(name, "ipopt", nlp, self._opts)
+        if mode == "vm" or (self.folder is None and mode == "auto") or (
+                _VM_ONLY and mode == "auto"):
+            self._fn = self._vm = ca.nlpsol(name, "ipopt", nlp, self._opts)
             return
         if self.folder is None:
             raise KernelError(f"kernels.nlpsol mode='compiled' for {name!r}: no kernel cache "
@@ -436,7 +439,7 @@ class KernelSolver:
         if mode == "compiled":
             self._build_and_wait(fn)
             return
-        self._fn = ca.nlpsol(name, "ipopt", nlp, self._opts)
+        self._fn = self._vm = ca.nlpsol(name, "ipopt", nlp, self._opts)
         if st is not KernelStatus.FAILED:
             self._job = fn
             if st is not KernelStatus.BUILDING:
@@ -446,7 +449,7 @@ class KernelSolver:
     @property
     def kernel(self) -> str:
         """What runs now: ``'compiled'`` or ``'vm'``."""
-        return self._kind
+        return "vm" if _VM_ONLY and self.mode == "auto" else self._kind
 
     @property
     def pending(self) -> bool:
@@ -456,16 +459,20 @@ class KernelSolver:
     @property
     def function(self) -> ca.Function:
         """The CasADi solver that runs now."""
+        if _VM_ONLY and self.mode == "auto":
+            if self._vm is None:  # a solver that loaded its kernel: its VM twin, once
+                self._vm = ca.nlpsol(self.name, "ipopt", self._nlp, self._opts)
+            return self._vm
         self._poll()
         return self._fn
 
     def __call__(self, *args, **kwargs):
-        self._poll()
-        return self._fn(*args, **kwargs)
+        self._last = self.function
+        return self._last(*args, **kwargs)
 
     def stats(self) -> dict:
         """``stats()`` of the last call (IPOPT's return status, iterations, timings)."""
-        return self._fn.stats()
+        return getattr(self, "_last", self._fn).stats()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait for a pending build (``timeout`` s); whether the compiled kernel now runs.
@@ -558,6 +565,30 @@ class KernelSolver:
                         raise KernelError(f"cannot start the kernel build of {self.name!r}: "
                                           f"{failure_reason(self.folder, self.key)}")
             time.sleep(0.02)
+
+
+#: set by :func:`vm_only`: every ``'auto'`` solver runs in the VM meanwhile
+_VM_ONLY = False
+
+
+@contextlib.contextmanager
+def vm_only():
+    """Run every ``'auto'`` solver in the CasADi VM inside the block (this process).
+
+    For work whose results must not depend on timing: an ``'auto'`` solver
+    switches to its kernel when a background build finishes, and compiled code
+    rounds differently from the VM (by ~1e-14), so two runs of a sweep could
+    differ in the last bits, or in a verdict at a tolerance's edge, depending on
+    when each process's kernels became ready. Solvers built inside the block
+    build no kernel; ones that already run compiled code use a VM twin (built
+    once). ``'compiled'`` solvers are not affected.
+    """
+    global _VM_ONLY
+    old, _VM_ONLY = _VM_ONLY, True
+    try:
+        yield
+    finally:
+        _VM_ONLY = old
 
 
 def nlpsol(name: str, nlp: dict, opts: dict, key_extra=(), mode: str = "auto") -> KernelSolver:

@@ -93,7 +93,7 @@ from pathlib import Path
 
 import numpy as np
 
-from edubot_opt.core import signals
+from edubot_opt.core import kernels, signals
 from edubot_opt.core.errors import (
     GaitNotFoundError,
     ModelError,
@@ -954,7 +954,8 @@ def warm_up(doc: dict) -> int:
     """Import the solver stack and rebuild the problem in this process (pool start-up)."""
     key = _digest(doc)
     if key not in _WORKERS:
-        _WORKERS[key] = _Worker(doc)
+        with kernels.vm_only():
+            _WORKERS[key] = _Worker(doc)
     return os.getpid()
 
 
@@ -962,7 +963,15 @@ def solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
     """Solve a list of points in this process (the task function of every backend).
 
     The problem is rebuilt from ``doc`` once per process and cached with its solvers.
+    Solvers run in the CasADi VM (:func:`edubot_opt.core.kernels.vm_only`): a compiled
+    kernel that becomes ready in one process and not yet in another would make the
+    results depend on timing, and they must be the same on every backend.
     """
+    with kernels.vm_only():
+        return _solve_chunk(doc, tasks)
+
+
+def _solve_chunk(doc: dict, tasks: Sequence[_Task]) -> list[PointOutcome]:
     key = _digest(doc)
     worker = _WORKERS.get(key)
     if worker is None:
