@@ -571,3 +571,17 @@ def check_report_path(path: str, create: bool = False) -> None:
     """
     check_output(path, "--report", create=create, kinds=(KIND_EMPTY, KIND_TEXT),
                  what="report file", hint="--mkdir", error=OptionError)
+
+
+def save_interrupted(result, path, save, exc: BaseException) -> None:
+    """Mark a branch or curve interrupted by the signal behind ``exc``, save it, say so.
+
+    ``save(result, path)`` writes it (atomically); the message on standard error
+    names the signal, the points kept and how to go on.
+    """
+    how = "SIGTERM" if getattr(exc, "exit_code", 130) == 143 else "SIGINT (Ctrl-C)"
+    result.status, result.message = "interrupted", f"interrupted by {how}"
+    save(result, path)
+    n = len(result.points)
+    print(f"{PROG}: saved {n} point{'s' if n != 1 else ''} to {path} (status "
+          "interrupted; --resume continues it)", file=sys.stderr, flush=True)

@@ -15,7 +15,6 @@ from edubot_opt.cli.common import (
     EXIT_STOPPED,
     EXIT_USAGE,
     KIND_EMPTY,
-    PROG,
     ModelSetup,
     add_common_options,
     add_mkdir_option,
@@ -31,6 +30,7 @@ from edubot_opt.cli.common import (
     positive_float,
     positive_int,
     print_json,
+    save_interrupted,
     units_json,
 )
 from edubot_opt.cli.fixed_point import (
@@ -585,13 +585,7 @@ def cmd_continue(args: argparse.Namespace) -> int:
             with signals.shielded():
                 holder["branch"] = _start_branch(engine, sol, param, mu0, args.to, options)
         if args.out is not None:
-            b = holder["branch"]
-            how = "SIGTERM" if getattr(exc, "exit_code", 130) == 143 else "SIGINT (Ctrl-C)"
-            b.status, b.message = "interrupted", f"interrupted by {how}"
-            _save_branch(b, args.out)
-            n = len(b.points)
-            print(f"{PROG}: saved {n} point{'s' if n != 1 else ''} to {args.out} (status "
-                  "interrupted; --resume continues it)", file=sys.stderr, flush=True)
+            save_interrupted(holder["branch"], args.out, _save_branch, exc)
         raise
     finally:
         if bar is not None:

@@ -16,7 +16,6 @@ from edubot_opt.cli.common import (
     EXIT_STOPPED,
     EXIT_USAGE,
     KIND_EMPTY,
-    PROG,
     ModelSetup,
     add_common_options,
     add_mkdir_option,
@@ -30,6 +29,7 @@ from edubot_opt.cli.common import (
     params_lines,
     positive_int,
     print_json,
+    save_interrupted,
     units_json,
 )
 from edubot_opt.core import signals
@@ -700,13 +700,7 @@ def cmd_curve(args: argparse.Namespace) -> int:
                                             time.perf_counter() - t0)
     except KeyboardInterrupt as exc:
         if args.out is not None and "curve" in holder:
-            c = holder["curve"]
-            how = "SIGTERM" if getattr(exc, "exit_code", 130) == 143 else "SIGINT (Ctrl-C)"
-            c.status, c.message = "interrupted", f"interrupted by {how}"
-            _save(c, args.out)
-            n = len(c.points)
-            print(f"{PROG}: saved {n} point{'s' if n != 1 else ''} to {args.out} (status "
-                  "interrupted; --resume continues it)", file=sys.stderr, flush=True)
+            save_interrupted(holder["curve"], args.out, _save, exc)
         raise
     finally:
         if bar is not None:
