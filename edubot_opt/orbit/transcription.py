@@ -162,15 +162,19 @@ def accumulated_flow(system: HybridSystem, mode: str, steps: int,
     ``('rk_accumulated', mode, steps, energy)``.
     """
 
-    def build() -> ca.Function:
-        _, step = _rhs_and_step(system, mode, energy)
-        x0, T = ca.MX.sym("x0", system.nx), ca.MX.sym("T")
-        p = ca.MX.sym("p", system.np + 1)
-        X = step.mapaccum("rk_steps", steps)(x0, p, T / steps)
-        return ca.Function("rk_flow", [x0, T, p], [ca.horzcat(x0, X)], ["x0", "T", "p"],
-                           ["xf"])
+    return system.cache.get(("rk_accumulated", mode, steps, energy),
+                            lambda: _mapaccum_flow(system, mode, steps, energy, every=True))
 
-    return system.cache.get(("rk_accumulated", mode, steps, energy), build)
+
+def _mapaccum_flow(system: HybridSystem, mode: str, steps: int, energy: str | None,
+                   every: bool) -> ca.Function:
+    """``steps`` RK steps of ``mode`` by ``mapaccum``: every state (``x0`` first) or the last."""
+    _, step = _rhs_and_step(system, mode, energy)
+    x0, T = ca.MX.sym("x0", system.nx), ca.MX.sym("T")
+    p = ca.MX.sym("p", system.np + 1)
+    X = step.mapaccum("rk_steps", steps)(x0, p, T / steps)
+    return ca.Function("rk_flow", [x0, T, p], [ca.horzcat(x0, X) if every else X[:, -1]],
+                       ["x0", "T", "p"], ["xf"])
 
 
 def end_flow(system: HybridSystem, mode: str, steps: int,
@@ -183,14 +187,8 @@ def end_flow(system: HybridSystem, mode: str, steps: int,
     ``('rk_end_mapaccum', mode, steps, energy)``.
     """
 
-    def build() -> ca.Function:
-        _, step = _rhs_and_step(system, mode, energy)
-        x0, T = ca.MX.sym("x0", system.nx), ca.MX.sym("T")
-        p = ca.MX.sym("p", system.np + 1)
-        X = step.mapaccum("rk_steps", steps)(x0, p, T / steps)
-        return ca.Function("rk_flow", [x0, T, p], [X[:, -1]], ["x0", "T", "p"], ["xf"])
-
-    return system.cache.get(("rk_end_mapaccum", mode, steps, energy), build)
+    return system.cache.get(("rk_end_mapaccum", mode, steps, energy),
+                            lambda: _mapaccum_flow(system, mode, steps, energy, every=False))
 
 
 @dataclass(frozen=True)
