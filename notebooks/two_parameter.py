@@ -32,9 +32,15 @@
 #    `[1000, k2]`, `gamma` / `B1` within +-25 % of the preset: a `pd` /
 #    `ns` / `fold` curve for a bifurcation, a `sequence` curve (the grazing
 #    guard or the vanishing segment, posed exactly) for the end of the word;
+#    the end of the word is continued too when a bifurcation comes first (it
+#    bounds the region beyond the bifurcation curve's ends);
 # 3. a gait unstable at `k1 = 1000` is continued in `gamma` / `B1` at
-#    `k1 = 1000` to find where in the box it becomes stable, and that point is
-#    continued the same way.
+#    `k1 = 1000` to look for a bifurcation in the box, and where the orbits
+#    along its word-end curve become stable, the bifurcation curve that meets
+#    it there is continued;
+# 4. a word end that no curve can pose is said so, with the evidence (the
+#    boundaries tried, the rates of the scheduled events), and located by
+#    one-parameter continuation at a few values of the second parameter.
 #
 # **Which parameter is varied.** The model has independent dampers `B1`
 # (the `k1` leg) and `B2` (the `k2` leg). The curves vary `B1` alone, `B2`
@@ -45,8 +51,9 @@
 #
 # Run as a script: `python notebooks/two_parameter.py`. `QUICK=1`: one short
 # PD curve (a few points) of the `edubot` dominant gait, nothing saved in the
-# repository; the full run (about 25 minutes on two shared cores) writes the
-# curves and `summary.json` / `summary.csv` into `data/two_parameter/`.
+# repository; the full run (about 5 minutes on two shared cores) writes
+# `summary.json`, `summary.csv` and `curve_points.csv` into `data/two_parameter/`
+# and the curve files (`save_curve`) into `data/two_parameter/curves/`.
 # Figures go to `$NOTEBOOK_OUT` (default a temporary folder).
 
 # %%
@@ -82,11 +89,15 @@ QUICK = os.environ.get("QUICK", "") not in ("", "0")
 OUT = Path(os.environ.get("NOTEBOOK_OUT") or tempfile.mkdtemp(prefix="edubot_2p_"))
 OUT.mkdir(parents=True, exist_ok=True)
 DATA = Path(edubot_opt.__file__).resolve().parents[1] / "data" / "two_parameter"
+#: the curve files (save_curve: every point's decision vector; ~1.5 MB in all, not committed)
+CURVE_DIR = DATA / "curves"
 WALL0 = time.perf_counter()
 PRESETS = {"edubot": EDUBOT, "edubot-paper": EDUBOT_PAPER}
 GAITS = ("dominant", "suppressed")
 PLANES = ("gamma", "B1")
 BOX = 0.25  # param2 within +-25 % of the preset
+#: factors of the preset's param2 where a word end that no curve poses is located
+LOCATE_AT = (0.9, 0.95, 1.0, 1.05, 1.1)
 SYSTEM = edubot_model("damped")
 print(f"quick mode: {QUICK}; figures in {OUT}")
 
@@ -217,22 +228,60 @@ def run_curve(start, kind, param2, P, boundary=None, directions=(+1, -1)):
     return halves
 
 
+def curve_points(halves):
+    """Every point of both halves, with the located sequence boundaries (the true ends)."""
+    pts = []
+    for _, c in halves:
+        pts += list(c.points) + [s.point for s in c.special_points
+                                 if s.type == "sequence_boundary"]
+    return pts
+
+
 def curve_summary(halves):
-    """Range covered and how each half ended."""
-    k1 = np.concatenate([c.values for _, c in halves])
-    p2 = np.concatenate([c.values2 for _, c in halves])
+    """Range covered (the located ends included) and how each half ended."""
+    pts = curve_points(halves)
+    k1 = np.array([p.param for p in pts])
+    p2 = np.array([p.param2 for p in pts])
     ends = []
     for d, c in halves:
         sp = [s for s in c.special_points if s.type not in ("end", "user")]
-        last = c.points[-1]
+        last = sp[-1].point if sp else c.points[-1]
         ends.append({"direction": d, "status": str(c.status), "points": len(c.points),
                      "k1": last.param, "param2": last.param2,
                      "codim2": [{"type": s.type, "k1": s.point.param, "param2": s.point.param2,
                                  "guard": s.info.get("guard"), "segment": s.info.get("segment"),
-                                 "cause": s.info.get("cause")} for s in sp],
+                                 "cause": s.info.get("cause"), "exact": s.info.get("exact")}
+                                for s in sp],
                      "message": c.message, "elapsed": c.elapsed})
     return {"k1_range": [float(k1.min()), float(k1.max())],
-            "param2_range": [float(p2.min()), float(p2.max())], "ends": ends}
+            "param2_range": [float(p2.min()), float(p2.max())], "ends": ends,
+            "stability_changes": [{k: v for k, v in ch.items() if k != "points"}
+                                  for ch in stability_changes(halves)]}
+
+
+def stability_changes(halves):
+    """Where the spectral radius of the curve's orbits crosses 1 (between stored points).
+
+    Along a sequence curve this is where a PD / NS / fold curve of the same word
+    meets it (a codimension-two point), interpolated linearly in the radius;
+    along a bifurcation curve the radius is 1 by construction (nothing reported).
+    """
+    out = []
+    for _, c in halves:
+        if c.kind.value != "sequence":
+            continue
+        for a, b in zip(c.points[:-1], c.points[1:], strict=True):
+            ra, rb = a.spectral_radius - 1.0, b.spectral_radius - 1.0
+            if ra * rb < 0:
+                f = ra / (ra - rb)
+                unstable = b if ra < 0 else a
+                crit = unstable.multipliers[int(np.argmax(np.abs(unstable.multipliers)))]
+                out.append({"k1": a.param + f * (b.param - a.param),
+                            "param2": a.param2 + f * (b.param2 - a.param2),
+                            "stable_towards": "start" if ra < 0 else "end",
+                            "critical_multiplier": [float(crit.real), float(crit.imag)],
+                            "points": (a, b)})
+    return out
 
 
 # %% [markdown]
@@ -324,6 +373,102 @@ def curve_entries(preset, gait, P, sol, branch, rec):
     return out
 
 
+def _guards(mode):
+    return [t.name for t in SYSTEM.transitions_from(mode)] + [t.name for t in SYSTEM.terminals]
+
+
+def crossing_rates(branch, last=6):
+    """Rate of each scheduled event's guard where it fires, on the branch's last points.
+
+    A rate going to zero is a scheduled event becoming tangential: the word ends
+    there, and no sequence boundary of ``continue_curve`` poses it (its ``graze``
+    condition at the event's own crossing repeats the BVP's event row, so the
+    augmented Jacobian is singular there).
+    """
+    rows = []
+    for pt in branch.points[-last:]:
+        sol = pt.solution
+        segs = sol.bvp.sample(sol.w, sol.params)
+        rates = {}
+        for j, m in enumerate(sol.bvp.schedule.modes):
+            ev = sol.bvp.schedule.transitions[j + 1].name
+            k = _guards(m).index(ev)
+            rates[f"{j}:{ev}"] = float(SYSTEM.function("guard_rates", m)(
+                segs[j].X[:, -1], sol.params)[k])
+        rows.append({"k1": pt.param, "rates": rates})
+    return rows
+
+
+def located_word_ends(sol, P, param2, values):
+    """``k1`` of the branch's end at each ``param2`` value (one-parameter continuation).
+
+    For a word end that no curve poses: the gait is continued in ``param2`` at
+    ``k1 = 1000`` to each value, then in ``k1`` to its end. These are points
+    located one at a time, not a curve.
+    """
+    out = []
+    for v in values:
+        t0 = time.perf_counter()
+        try:
+            s = sol
+            if v != P[param2]:
+                b = continue_gait(sol, param2, to=v, options=ContinuationOptions(max_points=100))
+                if b.status != "completed":
+                    out.append({param2: v, "error": f"{b.status}: {b.message[:200]}"})
+                    continue
+                s = b.points[-1].solution
+            b = continue_gait(s, "k1", to=P["k2"], options=ContinuationOptions(max_points=400))
+        except ModelError as exc:
+            out.append({param2: v, "error": str(exc)[:200]})
+            continue
+        ch = [x for x in b.special_points if x.type == "sequence_change"]
+        bif = [x for x in b.special_points if x.type in BIFURCATIONS]
+        # the located change, else the branch's last point (the word's last admissible orbit)
+        k1_end = ch[-1].param if ch else b.points[-1].param
+        out.append({param2: v, "k1_end": k1_end, "status": str(b.status),
+                    "k1_last": b.points[-1].param, "message": b.message[:400],
+                    "stable_at_end": bool(b.points[-1].stable),
+                    "bifurcations": [{"type": x.type, "k1": x.param} for x in bif],
+                    "elapsed": time.perf_counter() - t0})
+        print(f"   {param2} = {v:g}: word ends at k1 = {out[-1]['k1_end']}, {b.status}, "
+              f"stable there: {out[-1]['stable_at_end']}, bifurcations "
+              f"{out[-1]['bifurcations']}; {b.message[:300]}")
+    return out
+
+
+def onset_curves(preset, gait, P, rec):
+    """Bifurcation curves from where a sequence curve's orbits change stability.
+
+    For a gait unstable at the preset: where the radius along its word-end curve
+    crosses 1, a PD / fold / NS curve of the word meets the boundary; it is
+    started from the stored points on either side of the crossing.
+    """
+    for (pr, g, role, p2), (kind, halves) in list(CURVES.items()):
+        if (pr, g) != (preset, gait) or kind != "sequence":
+            continue
+        for n, ch in enumerate(stability_changes(halves)):
+            re, im = ch["critical_multiplier"]
+            k = "ns" if abs(im) > 1e-9 else ("pd" if re < 0 else "fold")
+            entry = {"role": "stability_onset", "plane": p2, "kind": k,
+                     "start": {"k1": ch["k1"], p2: ch["param2"]}, "from": role}
+            halves2, errors = None, []
+            for pt in ch["points"]:
+                try:
+                    halves2 = run_curve(pt.solution, k, p2, P)
+                    break
+                except ModelError as exc:
+                    errors.append(str(exc)[:300])
+            if halves2 is None:
+                print(f"   no {k} curve from the stability change at k1 = {ch['k1']:.2f}: {errors}")
+                rec["curves"].append({**entry, "error": errors})
+                continue
+            CURVES[(preset, gait, f"stability_onset_{n}", p2)] = (k, halves2)
+            rec["curves"].append({**entry, **curve_summary(halves2)})
+            for d, c in halves2:
+                save_curve(c, CURVE_DIR / f"{preset}_{gait}_onset{n}_{k}_{p2}_"
+                                          f"{'up' if d > 0 else 'down'}.json")
+
+
 def study(preset, gait):
     """One gait of one preset: its branch in k1, what ends its stable region, the curves."""
     P = PRESETS[preset].resolve()
@@ -355,10 +500,17 @@ def study(preset, gait):
             continue
         CURVES[(preset, gait, role, p2)] = (kind, halves)
         rec["curves"].append({**entry, **curve_summary(halves)})
-        DATA.mkdir(parents=True, exist_ok=True)
+        CURVE_DIR.mkdir(parents=True, exist_ok=True)
         for d, c in halves:
-            save_curve(c, DATA / f"{preset}_{gait}_{role}_{kind}_{p2}_"
-                                 f"{'up' if d > 0 else 'down'}.json")
+            save_curve(c, CURVE_DIR / f"{preset}_{gait}_{role}_{kind}_{p2}_"
+                                      f"{'up' if d > 0 else 'down'}.json")
+    if rec["end_of_stable_region"]["type"] is None:
+        onset_curves(preset, gait, P, rec)
+    for c in [c for c in rec["curves"] if c.get("error") and c["kind"] == "sequence"]:
+        # the word end no curve poses: its evidence, and the end located at a few values
+        c["crossing_rates"] = crossing_rates(branch)
+        p2 = c["plane"]
+        c["located_ends"] = located_word_ends(sol, P, p2, [P[p2] * f for f in LOCATE_AT])
     rec["elapsed"] = time.perf_counter() - t0
     print(f"   {preset} {gait}: {rec['elapsed']:.0f} s")
     RESULTS.append(rec)
@@ -387,6 +539,18 @@ if not QUICK:
                 wr.writerow([r["model"], r["gait"], f"{r['rho_at_1000']:.6f}",
                              e.get("type") or e.get("reason"), e.get("k1", ""), c["role"],
                              c["plane"], c["kind"], *rng, ends])
+    # the curves' points (the curve files with every decision vector stay in curves/)
+    with open(DATA / "curve_points.csv", "w", newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(["model", "gait", "role", "plane", "kind", "direction", "point", "k1",
+                     "param2", "spectral_radius", "critical_re", "critical_im", "sequence"])
+        for (preset, gait, role, p2), (k, halves) in CURVES.items():
+            for d, c in halves:
+                for n, pt in enumerate(curve_points([(d, c)])):
+                    m = pt.multipliers[int(np.argmax(np.abs(pt.multipliers)))]
+                    wr.writerow([preset, gait, role, p2, k, d, n, f"{pt.param:.10g}",
+                                 f"{pt.param2:.10g}", f"{pt.spectral_radius:.8f}",
+                                 f"{m.real:.8f}", f"{m.imag:.8f}", " ".join(pt.sequence)])
 
 # %% [markdown]
 # ## The curves in the two planes
@@ -409,11 +573,43 @@ if not QUICK:
                     if s.type == "sequence_boundary":
                         ax.plot(s.point.param, s.point.param2, "k*", ms=9)
             ax.plot(1000.0, PRESETS[preset].resolve()[p2], "k.", ms=4)
+        for r in RESULTS:
+            for c in r["curves"]:
+                pts = [x for x in c.get("located_ends", []) if x.get("k1_end")]
+                if c["plane"] == p2 and pts:
+                    ax.plot([x["k1_end"] for x in pts], [x[p2] for x in pts], "s", mfc="none",
+                            color="C2", label=f"{r['model']} {r['gait']}: word end, located "
+                                              "by continuation in k1 (no curve)")
         ax.set_xlabel("k1 (N/m)")
         ax.set_ylabel(p2)
         ax.set_title(f"stability boundaries in (k1, {p2}) (*: sequence boundary)")
         ax.legend(fontsize=7)
         show(fig, f"curves_{p2}")
+
+# %% [markdown]
+# ## Summary
+
+# %%
+for r in RESULTS:
+    e = r["end_of_stable_region"]
+    print(f"{r['model']} {r['gait']} ({' '.join(r['sequence'])}): radius "
+          f"{r['rho_at_1000']:.3f} at k1 = 1000; stable region ends: "
+          f"{e.get('type') or e.get('reason')} {e.get('k1', '')}")
+    for c in r["curves"]:
+        head = f"   {c['role']} {c['kind']} in (k1, {c['plane']})"
+        if "error" in c:
+            print(f"{head}: not posed ({str(c['error'])[:120]})")
+            for x in c.get("located_ends", []):
+                print(f"      {c['plane']} = {x[c['plane']]:.4g}: word end at k1 = "
+                      f"{x.get('k1_end')} ({x.get('status', x.get('error', ''))[:80]})")
+            continue
+        ends = "; ".join(f"({x['k1']:.2f}, {x['param2']:.5f}) {x['status']}"
+                         + "".join(f" [{q['type']} {q.get('guard') or q.get('cause')}]"
+                                   for q in x["codim2"]) for x in c["ends"])
+        print(f"{head}: {ends}")
+        for ch in c["stability_changes"]:
+            print(f"      radius crosses 1 at ({ch['k1']:.2f}, {ch['param2']:.5f}), "
+                  f"stable towards its {ch['stable_towards']}")
 
 # %%
 print(f"wall time {time.perf_counter() - WALL0:.1f} s (quick = {QUICK})")
