@@ -583,7 +583,7 @@ if not QUICK:
         ax.set_xlabel("k1 (N/m)")
         ax.set_ylabel(p2)
         ax.set_title(f"stability boundaries in (k1, {p2}) (*: sequence boundary)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="best")
         show(fig, f"curves_{p2}")
 
 # %% [markdown]
