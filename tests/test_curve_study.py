@@ -61,13 +61,13 @@ def test_pd_curve_points_are_on_the_stability_edge_of_the_gait(pd_curve):
         s = solver.solve({**P, "k1": pt.param + dk, "gamma": pt.param2}, pt.w)
         assert s.success, s.message
         rho[dk] = s.floquet().spectral_radius
-    # the critical multiplier moves through -1 at a rate of about 1e-3 per unit of k1 (from
-    # the branch in notebooks/two_parameter.py), so 2 in k1 moves it by ~2e-3, far above
-    # the curve's accuracy (1e-12 in the condition)
+    # the critical multiplier moves through -1 at about 1.7e-3 per unit of k1 here, so 2 in
+    # k1 moves it by ~3e-3, far above the curve's accuracy (its condition solved to 1e-12)
+    # and the re-solves' (BVP tolerance 1e-12)
     assert rho[-2.0] < 1.0 < rho[+2.0]
 
 
-@pytest.mark.slow
+# (the 16-point serial sweep: 2-11 s; the shared fixture is paid by the test above)
 def test_pd_curve_follows_the_edges_of_the_sweep_stability_map(pd_curve):
     P, ck1, cg, _ = pd_curve
     problem = SweepProblem(edubot_model("damped"),
@@ -84,9 +84,12 @@ def test_pd_curve_follows_the_edges_of_the_sweep_stability_map(pd_curve):
     rho = np.nanmax(np.abs(mult), axis=-1)
     stable = rho < 1.0
     # each corner on its side of the curve: stable iff k1 is below the curve's k1 at its
-    # gamma (the nearest corner is 1.9 from the curve in k1, which moves the critical
-    # multiplier by ~2e-3 against the curve's and the sweep's 1e-12 solves)
-    side = np.array([[k < _pd_k1(ck1, cg, g) for g in GAMMA] for k in K1])
+    # gamma. Every corner is at least 1 from the curve in k1, where the critical multiplier
+    # is ~1.7e-3 from -1: far beyond the curve's and the sweep's 1e-12 solves (the curve's
+    # k1 at a grid gamma is a curve point, placed there by `at`, not an interpolation)
+    gap = np.array([[k - _pd_k1(ck1, cg, g) for g in GAMMA] for k in K1])
+    assert np.min(np.abs(gap)) >= 1.0
+    side = gap < 0
     np.testing.assert_array_equal(stable, side)
     crossed = 0
     for i in range(len(K1) - 1):
