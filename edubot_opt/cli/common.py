@@ -585,3 +585,19 @@ def save_interrupted(result, path, save, exc: BaseException) -> None:
     n = len(result.points)
     print(f"{PROG}: saved {n} point{'s' if n != 1 else ''} to {path} (status "
           "interrupted; --resume continues it)", file=sys.stderr, flush=True)
+
+
+def save_final(result, path, save, problems: list[str]) -> str | None:
+    """Save a finished branch or curve to ``path`` (``None``: not asked).
+
+    A write error does not lose the result, which is still reported: it is
+    appended to ``problems`` (one line each, printed after the result) and
+    ``None`` returned; else what ``save`` returned (the format written).
+    """
+    if path is None:
+        return None
+    try:
+        return save(result, path)
+    except OSError as exc:
+        problems.append(f"cannot write --out {path}: {exc}")
+        return None

@@ -30,6 +30,7 @@ from edubot_opt.cli.common import (
     positive_float,
     positive_int,
     print_json,
+    save_final,
     save_interrupted,
     units_json,
 )
@@ -593,13 +594,8 @@ def cmd_continue(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
 
     # the branch is reported even if a file cannot be written at the end
-    problems = []
-    saved = None
-    if args.out is not None:
-        try:
-            saved = _save_branch(branch, args.out)
-        except OSError as exc:
-            problems.append(f"cannot write --out {args.out}: {exc}")
+    problems: list[str] = []
+    saved = save_final(branch, args.out, _save_branch, problems)
     figures: list[str] = []
     if args.plot:
         from edubot_opt.viz.branch import (

@@ -29,6 +29,7 @@ from edubot_opt.cli.common import (
     params_lines,
     positive_int,
     print_json,
+    save_final,
     save_interrupted,
     units_json,
 )
@@ -708,13 +709,8 @@ def cmd_curve(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
 
     # the curve is reported even if a file cannot be written at the end
-    problems = []
-    saved = None
-    if args.out is not None:
-        try:
-            saved = _save(curve, args.out)
-        except OSError as exc:
-            problems.append(f"cannot write --out {args.out}: {exc}")
+    problems: list[str] = []
+    saved = save_final(curve, args.out, _save, problems)
     figures: list[str] = []
     if args.plot is not None:
         from edubot_opt.viz.curve import save_curve_figure

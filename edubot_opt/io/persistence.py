@@ -850,6 +850,22 @@ def point_solution(branch: Branch, point: BranchPoint, source: str | None = None
     return sol
 
 
+def _resume_start(path_or_obj, cls, load, what: str):
+    """``(branch or curve, solution of its last point)``: loaded from a file if need be,
+    the last point re-solved from its stored unknowns when it has no solution."""
+    if isinstance(path_or_obj, cls):
+        obj, source = path_or_obj, f"{what} of {path_or_obj.model}"
+    else:
+        obj, source = load(path_or_obj), str(path_or_obj)
+    if not obj.points:
+        raise PersistenceError(f"{source}: the {what} has no points to resume from")
+    last = obj.points[-1]
+    if last.solution is None:
+        # the event monitors compare the next point with this one
+        last.solution = _resume_solution(obj, _context(obj, None), source)
+    return obj, last.solution
+
+
 def resume_branch(
     path_or_branch: str | os.PathLike | Branch,
     to: float | None = None,
@@ -891,17 +907,8 @@ def resume_branch(
         The file is invalid, the model cannot be rebuilt, or the last point
         does not re-solve to the stored one.
     """
-    if isinstance(path_or_branch, Branch):
-        branch, source = path_or_branch, f"branch of {path_or_branch.model}"
-    else:
-        branch, source = load_branch(path_or_branch), str(path_or_branch)
-    if not branch.points:
-        raise PersistenceError(f"{source}: the branch has no points to resume from")
+    branch, sol = _resume_start(path_or_branch, Branch, load_branch, "branch")
     last = branch.points[-1]
-    sol = last.solution
-    if sol is None:
-        sol = _resume_solution(branch, _context(branch, None), source)
-        last.solution = sol  # the event monitors compare the next point with this one
     opt = options or branch.options
     run = opt
     if opt.scale == 0:
@@ -963,17 +970,7 @@ def resume_curve(
         The file is invalid, the model cannot be rebuilt, or the last point does
         not re-solve to the stored one.
     """
-    if isinstance(path_or_curve, Curve):
-        curve, source = path_or_curve, f"curve of {path_or_curve.model}"
-    else:
-        curve, source = load_curve(path_or_curve), str(path_or_curve)
-    if not curve.points:
-        raise PersistenceError(f"{source}: the curve has no points to resume from")
-    last = curve.points[-1]
-    sol = last.solution
-    if sol is None:
-        sol = _resume_solution(curve, _context(curve, None), source)
-        last.solution = sol
+    curve, sol = _resume_start(path_or_curve, Curve, load_curve, "curve")
     opt = options or curve.options
     if bounds is None:
         bounds = curve.bounds or curve.stored.get("bounds")
