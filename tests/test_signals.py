@@ -266,8 +266,11 @@ def test_diagram_saves_when_casadi_mangles_the_interrupt(tmp_path, capsys, mangl
 
 # ------------------------------------------------------------------ other commands
 def test_fixed_point_both_gaits_interrupted_in_the_second_solve():
+    # each solve pauses 0.5 s before it runs: the signal lands inside the second one (the
+    # rest of the command takes ~0.3 s, so without the pause a loaded machine could finish
+    # and print before the signal is delivered)
     r = run_cli(["fixed-point", "--gait", "both"], HookCalled(0, 2), signal.SIGINT,
-                hooks=["edubot_opt.orbit.solve:GaitSolver.solve"])
+                hooks=["edubot_opt.orbit.solve:GaitSolver.solve@0.5"])
     assert r.marker_reached and r.code == 130, r
     _clean(r.stderr)
     assert r.stdout == ""  # no summary of half the request
